@@ -1,0 +1,13 @@
+# One Google Benchmark executable per bench/bench_<stage>.cpp.
+find_package(benchmark REQUIRED)
+option(LFSRECON_BENCH_NATIVE "Compile benchmarks with -march=native" OFF)
+file(GLOB LFSRECON_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${LFSRECON_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  lfsrecon_target_flags(${name})
+  target_link_libraries(${name} PRIVATE lfsrecon::lfsrecon nanoflann::nanoflann benchmark::benchmark)
+  if(LFSRECON_BENCH_NATIVE)
+    target_compile_options(${name} PRIVATE -march=native)
+  endif()
+endforeach()

@@ -1,0 +1,8 @@
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+file(GLOB LFSRECON_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+add_executable(lfsrecon_cli ${LFSRECON_CLI_SOURCES})
+set_target_properties(lfsrecon_cli PROPERTIES OUTPUT_NAME lfsrecon RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+lfsrecon_target_flags(lfsrecon_cli)
+target_link_libraries(lfsrecon_cli PRIVATE lfsrecon::lfsrecon CLI11::CLI11 nlohmann_json::nlohmann_json)
+install(TARGETS lfsrecon_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
