@@ -32,6 +32,9 @@ endif()
 if(LFSRECON_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+if(LFSRECON_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
+endif()
 
 message(STATUS "lfsrecon ${PROJECT_VERSION}: build type ${CMAKE_BUILD_TYPE}, tests=${LFSRECON_BUILD_TESTS} "
                "bench=${LFSRECON_BUILD_BENCH} tools=${LFSRECON_BUILD_TOOLS} sanitize='${LFSRECON_SANITIZE}'")

@@ -17,3 +17,12 @@ foreach(src ${LFSRECON_TEST_SOURCES})
     LFSRECON_CLI_PATH="$<$<TARGET_EXISTS:lfsrecon_cli>:$<TARGET_FILE:lfsrecon_cli>>")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
+
+# The installed package works for a downstream find_package(lfsrecon CONFIG REQUIRED) user.
+# Skipped in sanitizer builds: the consumer is built without sanitizer runtimes.
+if(NOT LFSRECON_SANITIZE)
+  add_test(NAME install_consumer
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_work -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
+  set_tests_properties(install_consumer PROPERTIES TIMEOUT 600)
+endif()

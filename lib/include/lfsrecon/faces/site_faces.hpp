@@ -1,0 +1,80 @@
+// Step 6 of Algorithm 1: faces of the site mesh from the certified adjacencies ("umbrella
+// consensus") [proposal, pipeline.md §2.6 gives two alternatives; this is the lead's umbrella
+// design with exact cells].
+//
+// 1. Umbrella of each site a: its certified neighbours b are projected into a's tangent plane (PCA
+//    normal at a) and a's cell is clipped by the half-planes x.q'_b <= |ab|^2 / 2 with the 3D length
+//    (RestrictedVoronoiCell, exact combinatorics). With 3D lengths the cell vertex of neighbours
+//    (b, c) is where the line of points equidistant from a, b, c meets a's tangent plane, so on a
+//    sphere every site's umbrella is a fan of the 3D Delaunay (convex hull) triangulation whatever
+//    the tangent plane: the umbrellas of different sites agree far more often than with 2D
+//    projected distances (why not the projected 2D Voronoi cell).
+//    Consecutive cell edges (b, c) form a wedge that *proposes* triangle (a, b, c) unless it is
+//    open: the vertex lies on the start box (unbounded cell), farther than max_circumradius_ratio
+//    times the longer of |ab|, |ac|, the angle b-a-c exceeds theta_open, or b, c are not certified.
+// 2. Consensus: a triangle is kept iff all three corners propose it. An edge is then in <= 2
+//    triangles (both must be wedges next to it in each endpoint's single umbrella), so the only
+//    defects are holes where umbrellas disagree and vertices whose kept wedges form several fans.
+// 3. Repair: holes are traced from the gaps of the umbrellas (a gap pairs the two boundary edges
+//    of one missing run of wedges at a site, which is well defined even at pinched sites). A loop is
+//    a disagreement hole, and is filled, when it is short (<= max_fill_loop sites) and fewer than
+//    half its corners are boundary evidence (the gap holds an open wedge, and, when φ-stage boundary
+//    flags are given, the site's region holds a flagged point). Filling: min-max-angle dynamic
+//    programme over triangulations of the loop, triangles positively oriented in the loop's Newell
+//    plane, never creating an edge that exists. Then pinched vertices lose all but their largest fan
+//    and short loops are filled again (repair_rounds); a final pinch removal guarantees a manifold.
+// 4. Orientation by BFS per component; a non-orientable component (Möbius) is reported and left
+//    valid. Boundary loops are traced on the result.
+// Triangles use point indices. Complexity: O(sum over sites of d^2) for umbrellas (d = certified
+// degree, exact clipping), O(F log F) for repair; umbrellas are parallel (TBB), everything else is
+// sequential over the (small) site mesh. Deterministic for any thread count.
+// Thread-safety: reentrant; runs in the caller's task arena.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "lfsrecon/adjacency/site_adjacency.hpp"
+#include "lfsrecon/core/point_view.hpp"
+#include "lfsrecon/faces/mesh_ops.hpp"
+
+namespace lfsrecon {
+
+struct SiteFacesOptions {
+  double theta_open_deg = 150.0;        ///< a wedge wider than this is open (surface boundary)
+  double max_circumradius_ratio = 2.0;  ///< wedge open when |cell vertex| > ratio * max(|ab|, |ac|)
+  std::size_t max_fill_loop = 12;       ///< longest disagreement hole that is filled
+  int repair_rounds = 3;                ///< rounds of (pinch removal, fill) after the umbrella fill
+};
+
+struct SiteFacesDiagnostics {
+  std::size_t sites = 0;
+  std::size_t degenerate_sites = 0;       ///< no usable normal or fewer than 2 neighbours
+  std::size_t truncated_umbrellas = 0;    ///< more certified neighbours than a cell holds (nearest kept)
+  std::size_t proposed_wedges = 0;
+  std::size_t open_wedges = 0;
+  std::size_t consensus_triangles = 0;    ///< triangles proposed by all three corners
+  std::size_t holes_filled = 0;
+  std::size_t fill_triangles = 0;
+  std::size_t holes_not_filled = 0;       ///< short, interior-looking loops without a valid triangulation
+  std::size_t pinch_triangles_removed = 0;
+  std::size_t components = 0;
+  std::size_t non_orientable_components = 0;
+  std::size_t isolated_sites = 0;         ///< sites in no triangle
+};
+
+struct SiteMesh {
+  std::vector<Triangle> triangles;                  ///< point indices, consistently oriented per component
+  std::vector<std::vector<index_t>> boundary_loops; ///< point indices
+  bool orientable = true;
+  SiteFacesDiagnostics diagnostics;
+};
+
+/// `normals`: 3 floats per point (unit, unoriented; only the sites' are read). `is_boundary`: empty,
+/// or one flag per point from the φ stage. Throws Error(invalid_argument) on size mismatches or
+/// options out of range.
+SiteMesh site_faces(const PointView& points, std::span<const float> normals, const SiteAdjacency& adjacency,
+                    std::span<const std::uint8_t> is_boundary = {}, const SiteFacesOptions& options = {});
+
+}  // namespace lfsrecon

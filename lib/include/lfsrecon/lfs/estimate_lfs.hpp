@@ -1,0 +1,87 @@
+// Step 1 of the pipeline: φ(s) ≈ ε·lfs(s) per sample by Scheffer & Vahrenhold's Algorithm 2 with
+// boundary guard (pipeline.md §2.1), from the k nearest neighbours only (the "1.3" variant).
+//
+// Per sample s: PCA plane T̃_s of s and its k neighbours; the exact restricted Voronoi cell
+// Vor(s) ∩ T̃_s (restricted_voronoi_cell.hpp); Lemma 5's angular test on the neighbour directions;
+// for samples failing it, the restriction H_s (see HsMode); φ(s) = distance from s to the furthest
+// vertex of the final cell.
+// Contract: knn rows sorted by distance as documented in knn/knn.hpp (padding allowed); φ is in the
+// units of the input; results are bit-identical for any thread count.
+// Complexity: O(n k) time (a few hundred flops per point), O(n) output; no heap allocation per point.
+// Thread safety: reentrant; parallel loops run in the caller's tbb arena.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "lfsrecon/core/point_view.hpp"
+#include "lfsrecon/knn/knn.hpp"
+
+namespace lfsrecon {
+
+enum class CellStatus : std::uint8_t {
+  ok,          ///< φ from the cell of the k neighbours
+  cut_by_hs,   ///< the boundary restriction H_s removed part of the cell
+  degenerate,  ///< fewer than 3 distinct neighbours or collinear neighbourhood: φ = NaN
+};
+
+/// How H_s is built for a sample that fails Lemma 5's premise.
+enum class HsMode : std::uint8_t {
+  /// Default. For every angular gap wider than the threshold, bounded by neighbours g1, g2 (CCW):
+  /// if the gap is < 180°, clip by the chord line through g1 and g2; otherwise (s is an extreme
+  /// sample) clip by the two lines through s along g1 and g2, i.e. keep the wedge of sample
+  /// directions. Rationale in estimate_lfs.cpp.
+  gap_chord,
+  /// pipeline.md's proposal: one line perpendicular to the bisector d of the largest gap at
+  /// offset δ = hs_offset · |s q_1| from s, H_s = {x : x·d <= δ}.
+  bisector_line,
+};
+
+struct LfsOptions {
+  std::size_t k = 0;              ///< neighbours per point; 0 = every column of the KnnResult
+  bool boundary_guard = true;     ///< apply H_s to samples failing Lemma 5 (false: ablation)
+  HsMode hs_mode = HsMode::gap_chord;
+  double hs_offset = 0.0;         ///< bisector_line only, fraction of the nearest-neighbour distance
+  double max_gap_degrees = 60.0;  ///< Lemma 5: every test neighbour has another within 60° each side
+  /// Test set of Lemma 5: 0 = all k neighbours (the paper's "within lfs/2", which for k <= k_{1/2,ε}
+  /// holds for all k nearest by Theorem 6); > 0 = neighbours with |q| <= factor · R_unclipped, but at
+  /// least min_test_neighbours (pipeline.md's proposal, e.g. 2).
+  double test_radius_factor = 0.0;
+  std::size_t min_test_neighbours = 6;
+  /// is_boundary for samples failing Lemma 5: only when the estimated distance to the sample front
+  /// (front_distance) is <= boundary_band * (nearest-neighbour distance). +inf = every sample that
+  /// fails Lemma 5 (the literal premise test). Does not affect φ: H_s is applied on failure.
+  double boundary_band = 0.75;
+  bool early_exit = true;         ///< security-radius exit (identical cells; off only for testing)
+  std::size_t grain = 512;        ///< points per parallel task
+};
+
+struct LfsDiagnostics {
+  std::size_t points = 0;
+  std::size_t ok = 0, cut_by_hs = 0, degenerate = 0;
+  std::size_t boundary = 0;          ///< is_boundary set
+  std::size_t failed_lemma5 = 0;     ///< largest angular gap above the threshold
+  std::size_t unbounded = 0;         ///< cell from the k neighbours still touches the start square
+  std::size_t unbounded_after_hs = 0;///< still touching it after H_s (φ then reflects the square)
+  std::size_t uncertified = 0;       ///< security-radius exit never fired: k too small to certify
+  std::size_t pca_fallback = 0;      ///< closed-form eigen solver replaced by the iterative one
+  std::size_t invalid_clips = 0;     ///< rejected half-planes (should stay 0)
+  std::size_t neighbours_processed = 0;  ///< total over points (mean = this / points)
+};
+
+struct LfsResult {
+  std::vector<double> phi;            ///< n; NaN for degenerate samples
+  std::vector<float> normals;         ///< 3n, unit normal of the PCA plane (unoriented)
+  std::vector<std::uint8_t> is_boundary;  ///< n; 1 = failed Lemma 5's premise or unbounded cell
+  std::vector<CellStatus> status;     ///< n
+  /// n; distance from s to the nearest chord g1 g2 of an angular gap failing Lemma 5 (the local
+  /// sample front; 0 when s lies on it, i.e. a gap >= 180°), +inf when Lemma 5 holds, NaN if degenerate.
+  std::vector<double> front_distance;
+  LfsDiagnostics diagnostics;
+};
+
+/// Throws Error(invalid_argument) when knn.size() != points.size(), options.k > knn.k, the
+/// effective k exceeds kMaxCellNeighbours (96) or is < 2, or max_gap_degrees is not in (0, 360).
+LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsOptions& options = {});
+
+}  // namespace lfsrecon

@@ -1,0 +1,238 @@
+// The Voronoi cell of a sample s restricted to its (approximate) tangent plane: Vor(s) ∩ T̃_s of
+// Scheffer & Vahrenhold, Algorithm 2 step 4, from s's k nearest neighbours (the "1.3-bound" variant).
+//
+// With s at the origin of the plane, neighbour q_j (3D offset from s) contributes the half-plane
+//   { x in plane : x . q'_j <= |q_j|^2 / 2 },  q'_j = projection of q_j onto the plane,
+// because for x in the plane |x - q_j|^2 = |x|^2 - 2 x.q'_j + |q_j|^2 (the normal component of q_j
+// is orthogonal to x). The right side uses the 3D length: this is Vor(s) cut by the plane, not the
+// 2D Voronoi cell of the projected points (pipeline.md §2.1).
+//
+// Combinatorics are exact: the polygon is a cyclic list of half-plane ids (CCW), vertex t being the
+// intersection of lines t and t+1; every inside/outside decision is the exact sign of the 3x3
+// determinant on the coefficient rows (predicates.hpp), so the cell is the exact cell of the given
+// doubles. Vertex coordinates are constructed in floating point, only for φ and the security radius.
+// Exact zeros: a vertex on the new line counts as cut when the line cuts strictly elsewhere (this is
+// the symbolic perturbation "new line pushed inwards", side_sos with the newest line highest), and
+// a line that only touches the polygon is ignored; so no zero-length edge and no duplicate vertex
+// is ever created.
+// Complexity: O(m) per clip (m = current vertex count, ~6-10); with the security-radius exit the
+// cell of a well-sampled point stops after ~10-14 of 16 neighbours.
+// Memory: fixed-size arrays inside RestrictedVoronoiCell (~12 KB), no heap allocation.
+// Thread safety: a cell object is single-threaded scratch; use one per thread.
+#pragma once
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <span>
+
+#include "lfsrecon/lfs/predicates.hpp"
+
+namespace lfsrecon {
+
+/// Largest neighbour count the fixed-size cell accepts (estimate_lfs throws above it).
+inline constexpr int kMaxCellNeighbours = 96;
+/// Half-planes a cell can hold: 4 box sides, the neighbours, and a few restriction lines (H_s).
+inline constexpr int kMaxCellPlanes = kMaxCellNeighbours + 8;
+
+enum class ClipOutcome : unsigned char {
+  unchanged,  ///< the half-plane does not cut the cell (possibly touches it)
+  clipped,    ///< part of the cell was removed
+  invalid,    ///< inconsistent input (b < 0, capacity exceeded, non-convex sign pattern)
+};
+
+/// One polygon vertex: the defining lines are implicit (positions t, t+1); the cached numerators
+/// N and denominator D give v = N / D, and P* are the permanents used by the error filter.
+// No default member initialisers: scratch arrays of these must not be zero-filled per clip.
+struct CellVertex {
+  double x, y;  ///< constructed coordinates (floating point)
+  double nx, ny, d;
+  double pnx, pny, pd;
+  double radius_upper;  ///< certified upper bound on the exact |v|
+};
+
+class RestrictedVoronoiCell {
+ public:
+  /// Starts from the square [-half_size, half_size]^2 (half-plane ids 0..3; half_size > 0).
+  void reset(double half_size) noexcept {
+    cur_ = 0;
+    plane_count_ = 0;
+    const detail::HalfPlane box[4] = {{1, 0, half_size}, {0, 1, half_size}, {-1, 0, half_size}, {0, -1, half_size}};
+    for (const auto& h : box) planes_[plane_count_++] = h;
+    size_ = 4;
+    for (int t = 0; t < 4; ++t) lines_[cur_][t] = static_cast<std::uint16_t>(t);
+    for (int t = 0; t < 4; ++t) make_vertex(lines_[cur_][t], lines_[cur_][(t + 1) % 4], verts_[cur_][t]);
+    update_radius();
+  }
+
+  /// Clips by {x : h.ax x + h.ay y <= h.b}. Requires h.b >= 0: s inside or on the line (b = 0 is
+  /// used for H_s lines through s; a cell containing s in its interior keeps positive area).
+  ClipOutcome clip(const detail::HalfPlane& h) noexcept {
+    if (!(h.b >= 0) || plane_count_ >= kMaxCellPlanes) return ClipOutcome::invalid;
+    const int k = plane_count_;
+    planes_[k] = h;
+    // Fast rejection: the line lies farther from s than every vertex (certified bound).
+    const double a2 = h.ax * h.ax + h.ay * h.ay;
+    if (h.b * h.b > radius2_upper_ * a2 * (1.0 + 1e-12)) return ClipOutcome::unchanged;
+
+    int sgn[kMaxCellPlanes];
+    int out = 0;
+    for (int t = 0; t < size_; ++t) {
+      sgn[t] = vertex_side(t, h);
+      out += sgn[t] < 0;
+    }
+    if (out == 0) return ClipOutcome::unchanged;  // no vertex strictly outside: at most touching
+    // Vertices on the line join the cut (perturbation "new line inwards"): a run of <= 0 signs.
+    int t0 = -1;  // last strictly-inside vertex before the run
+    for (int t = 0; t < size_; ++t)
+      if (sgn[t] > 0 && sgn[(t + 1) % size_] <= 0) {
+        t0 = t;
+        break;
+      }
+    if (t0 < 0) return ClipOutcome::invalid;  // no vertex strictly inside: would leave no area
+    int t1 = (t0 + 1) % size_;                 // last vertex of the run
+    while (sgn[(t1 + 1) % size_] <= 0) t1 = (t1 + 1) % size_;
+    // Exact signs of a convex polygon: everything after the run must be strictly inside.
+    for (int t = (t1 + 1) % size_; t != t0; t = (t + 1) % size_)
+      if (sgn[t] <= 0) return ClipOutcome::invalid;
+
+    // New cycle: line[t1+1] ... line[t0+1] (kept vertices t1+1 .. t0), then the new line k.
+    // Written into the other ping-pong buffer.
+    std::uint16_t* nl = lines_[1 - cur_].data();
+    CellVertex* nv = verts_[1 - cur_].data();
+    int m = 0;
+    for (int e = (t1 + 1) % size_;; e = (e + 1) % size_) {
+      nl[m] = lines_[cur_][e];
+      nv[m] = verts_[cur_][e];
+      ++m;
+      if (e == t0) break;
+    }
+    const std::uint16_t cut_a = lines_[cur_][(t0 + 1) % size_];
+    const std::uint16_t cut_b = lines_[cur_][(t1 + 1) % size_];
+    nl[m] = cut_a;
+    make_vertex(cut_a, static_cast<std::uint16_t>(k), nv[m]);
+    ++m;
+    nl[m] = static_cast<std::uint16_t>(k);
+    make_vertex(static_cast<std::uint16_t>(k), cut_b, nv[m]);
+    ++m;
+    cur_ = 1 - cur_;
+    size_ = m;
+    ++plane_count_;
+    update_radius();
+    return ClipOutcome::clipped;
+  }
+
+  [[nodiscard]] int size() const noexcept { return size_; }
+  [[nodiscard]] const CellVertex& vertex(int t) const noexcept { return verts_[cur_][t]; }
+  /// Half-plane id of edge t (the edge from vertex t-1 to vertex t); ids 0..3 are box sides,
+  /// then the clipping half-planes in the order they cut the cell (ids of non-cutting ones are reused).
+  [[nodiscard]] int edge_plane(int t) const noexcept { return lines_[cur_][t]; }
+  [[nodiscard]] const detail::HalfPlane& plane(int id) const noexcept { return planes_[id]; }
+  /// True while some box side is still an edge: the neighbours did not bound the cell.
+  [[nodiscard]] bool touches_box() const noexcept {
+    for (int t = 0; t < size_; ++t)
+      if (lines_[cur_][t] < 4) return true;
+    return false;
+  }
+  /// Squared distance from s to the furthest constructed vertex (φ² before any restriction).
+  [[nodiscard]] double max_radius2() const noexcept { return radius2_; }
+  /// Certified upper bound on the exact squared radius (includes the construction error).
+  [[nodiscard]] double radius2_upper() const noexcept { return radius2_upper_; }
+
+ private:
+  // Sign of a_k . v - b_k for vertex t, negated: +1 inside, 0 on, -1 outside. Uses the cached N, D:
+  // det3(i,j,k) = b_k D - (a_kx N_x + a_ky N_y), with D = D(i,j) > 0 for consecutive CCW edges.
+  // Filter: N and D carry errors <= (2u+u^2) P; three products and two sums add <= 3u (1+3u) of the
+  // same permanent, so 6u * fl(PERM) bounds the error as in detail::det3_value.
+  int vertex_side(int t, const detail::HalfPlane& k) const noexcept {
+    const CellVertex& v = verts_[cur_][t];
+    const double det = k.b * v.d - (k.ax * v.nx + k.ay * v.ny);
+    const double perm = std::fabs(k.b) * v.pd + std::fabs(k.ax) * v.pnx + std::fabs(k.ay) * v.pny;
+    const double bound = 6.0 * detail::kEps * perm;
+    if (det > bound) return 1;
+    if (-det > bound) return -1;
+    const int i = lines_[cur_][t], j = lines_[cur_][(t + 1) % size_];
+    return detail::det3_sign_exact(planes_[i], planes_[j], k);
+  }
+
+  void make_vertex(std::uint16_t i, std::uint16_t j, CellVertex& out) const noexcept {
+    const detail::HalfPlane& p = planes_[i];
+    const detail::HalfPlane& q = planes_[j];
+    const double dl = p.ax * q.ay, dr = p.ay * q.ax;
+    const double xl = p.b * q.ay, xr = q.b * p.ay;
+    const double yl = p.ax * q.b, yr = q.ax * p.b;
+    out.d = dl - dr;
+    out.nx = xl - xr;
+    out.ny = yl - yr;
+    out.pd = std::fabs(dl) + std::fabs(dr);
+    out.pnx = std::fabs(xl) + std::fabs(xr);
+    out.pny = std::fabs(yl) + std::fabs(yr);
+    out.x = out.nx / out.d;
+    out.y = out.ny / out.d;
+    // |v| = |N| / |D| with |N - N^| <= eN, |D - D^| <= eD (3u P, see det2_sign). The factor
+    // (1 + 1e-14) absorbs the ~10 roundings of this bound's own evaluation (each <= 1.1e-16).
+    const double e_n = 3.0 * detail::kEps * (out.pnx + out.pny);
+    const double e_d = 3.0 * detail::kEps * out.pd;
+    const double den = std::fabs(out.d) - e_d;
+    out.radius_upper = den > 0 ? (std::sqrt(out.nx * out.nx + out.ny * out.ny) + e_n) / den * (1.0 + 1e-14)
+                               : std::numeric_limits<double>::infinity();
+  }
+
+  void update_radius() noexcept {
+    double r2 = 0, up = 0;
+    for (int t = 0; t < size_; ++t) {
+      const CellVertex& v = verts_[cur_][t];
+      r2 = std::fmax(r2, v.x * v.x + v.y * v.y);
+      up = std::fmax(up, v.radius_upper);
+    }
+    radius2_ = r2;
+    radius2_upper_ = up * up * (1.0 + 1e-14);
+  }
+
+  std::array<detail::HalfPlane, kMaxCellPlanes> planes_{};
+  std::array<std::uint16_t, kMaxCellPlanes> lines_[2]{};
+  std::array<CellVertex, kMaxCellPlanes> verts_[2]{};
+  int cur_ = 0;  // current buffer of the ping-pong pair
+  int plane_count_ = 0;
+  int size_ = 0;
+  double radius2_ = 0;
+  double radius2_upper_ = 0;
+};
+
+/// Result of clipping a cell by a distance-sorted neighbour list.
+struct CellClipStats {
+  int processed = 0;       ///< neighbours examined before the exit (or all)
+  int cuts = 0;            ///< neighbours that removed part of the cell
+  bool certified = false;  ///< the security-radius exit triggered: no further neighbour can cut
+  bool invalid = false;    ///< some half-plane was rejected (b < 0 or inconsistent signs)
+};
+
+/// Clips `cell` by the half-planes of neighbours sorted by non-decreasing 3D distance
+/// (plane j = (q'_j, |q_j|^2 / 2), so |q_j|^2 = 2 b_j). Neighbours with b == 0 (coincident points)
+/// are skipped. With `early_exit`, stops at the first j with |q_j|^2 > 4 R_up^2 (1 + 1e-12):
+// Why the exit is exact: line j lies at distance b_j / |q'_j| >= |q_j| / 2 from s (projection never
+// lengthens; with an orthonormal basis to ~1e-15 and b rounded, the computed coefficients still
+// satisfy it to within 1e-13 relative), and the list is sorted, so every later line is at distance
+// >= |q_j| / 2 (1 - 1e-13) > R_up >= the exact cell radius: none of them can touch the cell. The
+// margin 1e-12 only has to cover those 1e-13 effects because R_up already bounds the vertex
+// construction error; 4.1 (geogram) is not needed since tangent lines are harmless here.
+inline CellClipStats clip_by_neighbours(RestrictedVoronoiCell& cell, std::span<const detail::HalfPlane> planes,
+                                        bool early_exit) noexcept {
+  CellClipStats st;
+  for (const detail::HalfPlane& h : planes) {
+    if (early_exit && 2.0 * h.b > 4.0 * cell.radius2_upper() * (1.0 + 1e-12)) {
+      st.certified = true;
+      return st;
+    }
+    ++st.processed;
+    if (h.b == 0.0) continue;
+    const ClipOutcome o = cell.clip(h);
+    st.cuts += o == ClipOutcome::clipped;
+    st.invalid |= o == ClipOutcome::invalid;
+  }
+  // All neighbours used: certified only if the exit test would have fired on a further neighbour
+  // at the k-th distance -- unknown, so report "not certified" (pipeline.md §5).
+  return st;
+}
+
+}  // namespace lfsrecon

@@ -1,0 +1,88 @@
+// Step 7 of Algorithm 1: reinsertion of S \ S_sub into the site mesh (Funke-Ramos style,
+// [proposal] pipeline.md §2.7; their routine was not readable).
+//
+// Every non-site point p is located in the current mesh by a walk that starts at the triangles of
+// an already inserted graph neighbour of p one hop closer to p's site (so walks are O(1) long): in
+// each triangle the barycentric coordinates of p's projection onto the triangle's plane decide
+// (they are ratios of areas, independent of the triangle's orientation, so walks cross the seam of
+// a Möbius strip). Then:
+//   * inside: split the triangle into 3, or the edge into 2 (+2) when a coordinate is within a
+//     relative tolerance of 0 (keeps zero-area triangles out on lattices);
+//   * beyond a boundary edge: a new boundary triangle on that edge (grows the mesh to the true
+//     boundary: the site mesh stops short of it);
+//   * on an existing vertex (exact duplicate): skipped, counted.
+// After each insertion the star of p is made locally Delaunay by Lawson flips with the intrinsic
+// criterion: edge (x,y) of (x,y,z),(y,x,w) is flipped when cot(z) + cot(w) < 0 (angles from 3D
+// edge lengths), unless it is a boundary edge, a seam edge (both triangles traverse it the same
+// way), the new edge exists already, or the flip folds the surface (new normals at more than
+// 120 degrees to each other or against the old pair). A global flip pass runs on the site mesh
+// first and on the final mesh last, so a planar sample gives its Delaunay triangulation.
+// Splits, attachments and flips keep the mesh an oriented manifold (the orientation of the site
+// mesh is inherited), the Euler characteristic and the number of boundary loops unchanged.
+//
+// Order: points sorted by (owner, hop, index) - region by region, centre out. Sequential and
+// deterministic [the region-parallel variant of pipeline.md §2.7 is not implemented]; points whose
+// walk fails are retried after the others (twice).
+// Complexity: O(n) expected (O(1) walk and flips per point), plus an O(n log n) sort of the order.
+// Memory: positions copy + 3 index triples per triangle + one triangle per vertex.
+// Thread-safety: reentrant; sequential.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "lfsrecon/core/point_cloud.hpp"
+#include "lfsrecon/core/point_view.hpp"
+#include "lfsrecon/faces/mesh_ops.hpp"
+#include "lfsrecon/faces/site_faces.hpp"
+#include "lfsrecon/graph/csr_graph.hpp"
+
+namespace lfsrecon {
+
+struct ReinsertOptions {
+  double on_edge_tolerance = 1e-9;  ///< barycentric coordinate below which p is put on the edge
+  double fold_cos = -0.5;           ///< flips/attachments with normals below this cosine are refused
+  std::size_t max_walk = 512;       ///< triangles visited by one location walk
+  bool delaunay_passes = true;      ///< global flip pass before and after the insertions
+};
+
+struct ReinsertDiagnostics {
+  std::size_t inserted = 0;
+  std::size_t triangle_splits = 0;
+  std::size_t edge_splits = 0;
+  std::size_t boundary_attachments = 0;
+  std::size_t duplicates = 0;          ///< coincide with a mesh vertex: not inserted
+  std::size_t locate_failures = 0;     ///< still not inserted after the retries
+  std::size_t walk_failures = 0;       ///< attempts (retries included) where no triangle was found
+  std::size_t attach_refusals = 0;     ///< attempts refused because the boundary triangle would fold
+  std::size_t clamped_locations = 0;   ///< p in the normal cone of a convex vertex: nearest triangle used
+  std::size_t vertex_hits = 0;         ///< attempts whose projection stayed on a vertex in every plane
+  std::size_t unowned = 0;             ///< owner == invalid_index (isolated / degenerate): not inserted
+  std::size_t flips = 0;
+  std::size_t flips_refused_existing = 0;
+  std::size_t flips_refused_fold = 0;
+  std::size_t flips_refused_seam = 0;
+  bool flip_cap_reached = false;       ///< safety cap on flips hit (mesh still valid, maybe not Delaunay)
+};
+
+struct ReconstructedMesh {
+  TriangleMesh mesh;                                 ///< vertices: all input points, in input order
+  std::vector<std::vector<index_t>> boundary_loops;  ///< vertex sequences
+  bool orientable = true;
+  std::size_t used_points = 0;                       ///< vertices in at least one triangle
+  ReinsertDiagnostics diagnostics;
+};
+
+/// `graph`, `owner`, `hop` as produced by steps 2 and 4 (size n); `site_mesh` from step 6.
+/// Throws Error(invalid_argument) on size mismatches or a triangle index >= n.
+ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
+                                  std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
+                                  const ReinsertOptions& options = {});
+
+/// Global intrinsic-Delaunay flip pass on an oriented manifold triangle list (same flip rule as
+/// above). Returns the number of flips. Exposed for tests and tools.
+std::size_t delaunay_flip_pass(const PointView& points, std::vector<Triangle>& triangles,
+                               const ReinsertOptions& options = {});
+
+}  // namespace lfsrecon

@@ -1,0 +1,476 @@
+// Step 6: umbrella consensus faces of the site mesh (see site_faces.hpp for the rule).
+#include "lfsrecon/faces/site_faces.hpp"
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <string>
+#include <unordered_map>
+#include <unordered_set>
+
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
+#include "lfsrecon/core/error.hpp"
+#include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
+
+namespace lfsrecon {
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+
+inline std::uint64_t ekey(index_t a, index_t b) {
+  return a < b ? (static_cast<std::uint64_t>(a) << 32) | b : (static_cast<std::uint64_t>(b) << 32) | a;
+}
+
+// Umbrella of every site, stored in the slots of the certified CSR (an umbrella never has more
+// entries than the site has certified neighbours).
+struct Umbrellas {
+  std::vector<index_t> nb;          // site-local neighbour ids, CCW in the site's tangent plane
+  std::vector<std::uint8_t> state;  // per wedge (nb[k], nb[k+1]): 0 open, 1 proposed, 2 kept
+  std::vector<std::uint32_t> size;  // per site
+};
+
+struct CellScratch {
+  RestrictedVoronoiCell cell;
+  std::vector<std::pair<double, index_t>> order;  // (|d|^2, neighbour)
+  std::vector<detail::HalfPlane> planes;
+  std::vector<Vec3> offsets;
+  std::vector<index_t> id_to_nb;
+};
+
+// Largest angle of a triangle in 3D (radians); +inf for a degenerate one.
+double max_angle(const Vec3& a, const Vec3& b, const Vec3& c) {
+  const double la = (b - c).squaredNorm(), lb = (a - c).squaredNorm(), lc = (a - b).squaredNorm();
+  if (!(la > 0 && lb > 0 && lc > 0)) return std::numeric_limits<double>::infinity();
+  // Largest angle is opposite the longest side: law of cosines.
+  double l0 = la, l1 = lb, l2 = lc;
+  if (l1 > l0) std::swap(l0, l1);
+  if (l2 > l0) std::swap(l0, l2);
+  const double cosv = (l1 + l2 - l0) / (2.0 * std::sqrt(l1 * l2));
+  return std::acos(std::clamp(cosv, -1.0, 1.0));
+}
+
+// Min-max-angle triangulation of a polygon loop (site-local ids) by O(m^3) dynamic programming.
+// Triangles must be positively oriented in the loop's Newell plane, must not re-create an existing
+// edge as a diagonal, and must not duplicate an existing triangle. Returns false when impossible.
+bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>& pos,
+                      const std::unordered_set<std::uint64_t>& edges,
+                      const std::unordered_set<std::uint64_t>& tri3, std::vector<Triangle>& out) {
+  const std::size_t m = loop.size();
+  if (m < 3) return false;
+  Vec3 nrm = Vec3::Zero();
+  for (std::size_t i = 0; i < m; ++i) nrm += pos[loop[i]].cross(pos[loop[(i + 1) % m]]);
+  if (!(nrm.norm() > 0)) return false;
+  nrm.normalize();
+  const double inf = std::numeric_limits<double>::infinity();
+  auto diag_ok = [&](std::size_t i, std::size_t j) {
+    if (j == i + 1 || (i == 0 && j == m - 1)) return true;  // a loop edge
+    return edges.count(ekey(loop[i], loop[j])) == 0;
+  };
+  auto tri_cost = [&](std::size_t i, std::size_t k, std::size_t j) {
+    const Vec3 &a = pos[loop[i]], &b = pos[loop[k]], &c = pos[loop[j]];
+    if ((b - a).cross(c - a).dot(nrm) <= 0) return inf;
+    return max_angle(a, b, c);
+  };
+  std::vector<double> cost(m * m, inf);
+  std::vector<std::size_t> split(m * m, 0);
+  for (std::size_t i = 0; i + 1 < m; ++i) cost[i * m + i + 1] = 0;
+  for (std::size_t len = 2; len < m; ++len)
+    for (std::size_t i = 0; i + len < m; ++i) {
+      const std::size_t j = i + len;
+      if (!diag_ok(i, j)) continue;
+      for (std::size_t k = i + 1; k < j; ++k) {
+        const double c = std::max({cost[i * m + k], cost[k * m + j], tri_cost(i, k, j)});
+        if (c < cost[i * m + j]) {
+          cost[i * m + j] = c;
+          split[i * m + j] = k;
+        }
+      }
+    }
+  if (!(cost[m - 1] < inf)) return false;
+  std::vector<std::pair<std::size_t, std::size_t>> stack{{0, m - 1}};
+  std::vector<Triangle> tris;
+  while (!stack.empty()) {
+    const auto [i, j] = stack.back();
+    stack.pop_back();
+    if (j <= i + 1) continue;
+    const std::size_t k = split[i * m + j];
+    tris.push_back({loop[i], loop[k], loop[j]});
+    stack.emplace_back(i, k);
+    stack.emplace_back(k, j);
+  }
+  for (const Triangle& t : tris) {
+    Triangle s = t;
+    std::sort(s.begin(), s.end());
+    if (tri3.count((static_cast<std::uint64_t>(s[0]) << 42) ^ (static_cast<std::uint64_t>(s[1]) << 21) ^ s[2])) return false;
+  }
+  out.insert(out.end(), tris.begin(), tris.end());
+  return true;
+}
+
+inline std::uint64_t tkey(Triangle t) {
+  std::sort(t.begin(), t.end());
+  return (static_cast<std::uint64_t>(t[0]) << 42) ^ (static_cast<std::uint64_t>(t[1]) << 21) ^ t[2];
+}
+
+}  // namespace
+
+SiteMesh site_faces(const PointView& points, std::span<const float> normals, const SiteAdjacency& adjacency,
+                    std::span<const std::uint8_t> is_boundary, const SiteFacesOptions& options) {
+  const std::size_t n = points.size();
+  const std::size_t m = adjacency.sites.size();
+  if (normals.size() != 3 * n)
+    throw Error(ErrorCode::invalid_argument, "site_faces: normals has " + std::to_string(normals.size()) +
+                                                 " floats, expected 3 per point (" + std::to_string(3 * n) + ")");
+  if (!is_boundary.empty() && is_boundary.size() != n)
+    throw Error(ErrorCode::invalid_argument, "site_faces: is_boundary must be empty or have one flag per point");
+  if (adjacency.graph.vertex_count() != m)
+    throw Error(ErrorCode::invalid_argument, "site_faces: adjacency graph does not match its site list");
+  if (!(options.theta_open_deg > 0 && options.theta_open_deg <= 360 && options.max_circumradius_ratio > 0))
+    throw Error(ErrorCode::invalid_argument, "site_faces: theta_open_deg must be in (0, 360], max_circumradius_ratio > 0");
+  for (const index_t s : adjacency.sites)
+    if (s >= n) throw Error(ErrorCode::invalid_argument, "site_faces: a site index is >= the point count");
+
+  SiteMesh out;
+  auto& diag = out.diagnostics;
+  diag.sites = m;
+  const CsrGraph& g = adjacency.graph;
+  std::vector<Vec3> pos(m);
+  for (std::size_t i = 0; i < m; ++i) pos[i] = points.point(adjacency.sites[i]);
+  std::vector<std::uint8_t> site_flag(m, 0);
+  if (!is_boundary.empty() && adjacency.region_offsets.size() == m + 1)
+    for (std::size_t i = 0; i < m; ++i)
+      for (std::size_t r = adjacency.region_offsets[i]; r < adjacency.region_offsets[i + 1]; ++r)
+        if (is_boundary[adjacency.region_points[r]]) {
+          site_flag[i] = 1;
+          break;
+        }
+  const bool use_flags = !is_boundary.empty();
+
+  // ---- 1. umbrellas (parallel, per site independent) ----
+  // Candidates of a site: its certified neighbours and theirs (the 2-ring). The hop-metric regions
+  // of four sites around a near-co-circular quad touch along only one diagonal; the 2-ring offers
+  // the other one too, so each umbrella is the true local Delaunay fan and the geometry, not the
+  // accident of which regions touched, decides the diagonal (the same for all three corners).
+  std::vector<std::size_t> cand_off(m + 1, 0);
+  std::vector<index_t> cand;
+  {
+    std::vector<index_t> stamp(m, invalid_index);
+    for (std::size_t i = 0; i < m; ++i) {
+      stamp[i] = static_cast<index_t>(i);
+      const std::size_t start = cand.size();
+      for (const index_t j : g.neighbours_of(i)) {
+        if (stamp[j] != i) stamp[j] = static_cast<index_t>(i), cand.push_back(j);
+        for (const index_t k2 : g.neighbours_of(j))
+          if (stamp[k2] != i) stamp[k2] = static_cast<index_t>(i), cand.push_back(k2);
+      }
+      std::sort(cand.begin() + static_cast<std::ptrdiff_t>(start), cand.end());
+      cand_off[i + 1] = cand.size();
+    }
+  }
+  Umbrellas U;
+  U.nb.assign(cand.size(), invalid_index);
+  U.state.assign(cand.size(), 0);
+  U.size.assign(m, 0);
+  std::vector<std::uint8_t> degenerate(m, 0), truncated(m, 0);
+  const double cos_open_limit = options.theta_open_deg * std::numbers::pi / 180.0;
+  tbb::enumerable_thread_specific<CellScratch> scratch;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 16), [&](const tbb::blocked_range<std::size_t>& range) {
+    CellScratch& sc = scratch.local();
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      const std::size_t pa = adjacency.sites[i];
+      Vec3 nrm(normals[3 * pa], normals[3 * pa + 1], normals[3 * pa + 2]);
+      const std::span<const index_t> row{cand.data() + cand_off[i], cand_off[i + 1] - cand_off[i]};
+      if (!(nrm.norm() > 0) || !nrm.allFinite() || row.size() < 2) {
+        degenerate[i] = 1;
+        continue;
+      }
+      nrm.normalize();
+      int ax = 0;
+      for (int d = 1; d < 3; ++d)
+        if (std::fabs(nrm[d]) < std::fabs(nrm[ax])) ax = d;
+      const Vec3 u = Vec3::Unit(ax).cross(nrm).normalized();
+      const Vec3 v = nrm.cross(u);
+      sc.order.clear();
+      for (const index_t j : row) {
+        const double d2 = (pos[j] - pos[i]).squaredNorm();
+        if (d2 > 0) sc.order.emplace_back(d2, j);
+      }
+      std::sort(sc.order.begin(), sc.order.end());
+      if (sc.order.size() > static_cast<std::size_t>(kMaxCellNeighbours)) {
+        sc.order.resize(static_cast<std::size_t>(kMaxCellNeighbours));
+        truncated[i] = 1;
+      }
+      if (sc.order.size() < 2) {
+        degenerate[i] = 1;
+        continue;
+      }
+      sc.cell.reset(4.0 * std::sqrt(sc.order.back().first));
+      sc.id_to_nb.assign(4, invalid_index);
+      sc.offsets.clear();
+      for (const auto& [d2, j] : sc.order) {
+        const Vec3 d = pos[j] - pos[i];
+        const detail::HalfPlane h{d.dot(u), d.dot(v), 0.5 * d2};
+        if (sc.cell.clip(h) == ClipOutcome::clipped) sc.id_to_nb.push_back(j);
+      }
+      // Walk the polygon: edge t has plane edge_plane(t); vertex t joins edges t and t+1.
+      const int np = sc.cell.size();
+      int first = -1;
+      for (int t = 0; t < np; ++t)
+        if (sc.cell.edge_plane(t) >= 4) {
+          first = t;
+          break;
+        }
+      if (first < 0) {
+        degenerate[i] = 1;
+        continue;
+      }
+      const std::size_t base = cand_off[i];
+      std::uint32_t cnt = 0;
+      // Collect neighbour edges in CCW order starting at `first`; a wedge is bounded iff the next
+      // polygon edge is also a neighbour edge (no box side in between).
+      for (int s = 0; s < np; ++s) {
+        const int t = (first + s) % np;
+        const int id = sc.cell.edge_plane(t);
+        if (id < 4) continue;
+        const index_t b = sc.id_to_nb[static_cast<std::size_t>(id)];
+        U.nb[base + cnt] = b;
+        const int t1 = (t + 1) % np;
+        const int id1 = sc.cell.edge_plane(t1);
+        std::uint8_t st = 0;
+        if (id1 >= 4) {
+          const index_t c = sc.id_to_nb[static_cast<std::size_t>(id1)];
+          const CellVertex& cv = sc.cell.vertex(t);
+          const Vec3 db = pos[b] - pos[i], dc = pos[c] - pos[i];
+          const double rmax = options.max_circumradius_ratio * std::sqrt(std::max(db.squaredNorm(), dc.squaredNorm()));
+          const double bx = db.dot(u), by = db.dot(v), cx = dc.dot(u), cy = dc.dot(v);
+          double ang = std::atan2(bx * cy - by * cx, bx * cx + by * cy);
+          if (ang < 0) ang += 2 * std::numbers::pi;
+          const bool far = !(cv.x * cv.x + cv.y * cv.y <= rmax * rmax);
+          const bool wide = ang > cos_open_limit;
+          st = (!far && !wide) ? 1 : 0;
+        }
+        U.state[base + cnt] = st;
+        ++cnt;
+      }
+      U.size[i] = cnt;
+      if (cnt < 2) {
+        // One neighbour edge: no wedge can be a triangle.
+        for (std::uint32_t k = 0; k < cnt; ++k) U.state[base + k] = 0;
+      }
+    }
+  });
+  for (std::size_t i = 0; i < m; ++i) {
+    diag.degenerate_sites += degenerate[i];
+    diag.truncated_umbrellas += truncated[i];
+    for (std::uint32_t k = 0; k < U.size[i]; ++k) {
+      diag.proposed_wedges += U.state[cand_off[i] + k] == 1;
+      diag.open_wedges += U.state[cand_off[i] + k] == 0;
+    }
+  }
+
+  // ---- 2. consensus ----
+  // proposes(s, x, y): x, y consecutive (either order) in s's umbrella with that wedge proposed.
+  auto proposes = [&](index_t s, index_t x, index_t y) {
+    const std::size_t base = cand_off[s];
+    const std::uint32_t k = U.size[s];
+    for (std::uint32_t p = 0; p < k; ++p) {
+      if (U.nb[base + p] != x) continue;
+      const std::uint32_t nx = (p + 1) % k, pv = (p + k - 1) % k;
+      if (U.nb[base + nx] == y && U.state[base + p] != 0) return true;
+      if (U.nb[base + pv] == y && U.state[base + pv] != 0) return true;
+      return false;
+    }
+    return false;
+  };
+  std::vector<std::uint8_t> kept(cand.size(), 0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 64), [&](const tbb::blocked_range<std::size_t>& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      const std::size_t base = cand_off[i];
+      const std::uint32_t k = U.size[i];
+      for (std::uint32_t p = 0; p < k; ++p) {
+        if (U.state[base + p] == 0) continue;
+        const index_t b = U.nb[base + p], c = U.nb[base + (p + 1) % k];
+        if (proposes(b, c, static_cast<index_t>(i)) && proposes(c, static_cast<index_t>(i), b)) kept[base + p] = 1;
+      }
+    }
+  });
+  std::vector<Triangle> tris;  // site-local ids while repairing
+  for (std::size_t i = 0; i < m; ++i) {
+    const std::size_t base = cand_off[i];
+    const std::uint32_t k = U.size[i];
+    for (std::uint32_t p = 0; p < k; ++p) {
+      if (!kept[base + p]) continue;
+      const index_t b = U.nb[base + p], c = U.nb[base + (p + 1) % k];
+      if (i < b && i < c) tris.push_back({static_cast<index_t>(i), b, c});
+    }
+  }
+  diag.consensus_triangles = tris.size();
+
+  std::unordered_set<std::uint64_t> edges, tri3;
+  std::unordered_map<std::uint64_t, index_t> edge_tri;  // edge -> one triangle on it
+  auto index_mesh = [&]() {
+    edges.clear();
+    tri3.clear();
+    edge_tri.clear();
+    for (std::size_t t = 0; t < tris.size(); ++t) {
+      for (int e = 0; e < 3; ++e) {
+        const std::uint64_t k = ekey(tris[t][e], tris[t][(e + 1) % 3]);
+        edges.insert(k);
+        edge_tri.emplace(k, static_cast<index_t>(t));
+      }
+      tri3.insert(tkey(tris[t]));
+    }
+  };
+  // Fills are checked against the BFS orientation of the mesh around them: the patch traverses
+  // every loop edge in loop order, so each triangle already on a loop edge must traverse it the
+  // other way (else the patch is reversed). Mixed directions mean the loop runs around a fold or
+  // joins two fans of opposite orientation at a pinch: gluing a disk there would make an orientable
+  // surface non-orientable (seen on a torus), so such loops are refused.
+  orient_triangles(tris);
+  index_mesh();
+  auto traverses = [&](index_t t, index_t a, index_t b) {
+    for (int e = 0; e < 3; ++e)
+      if (tris[t][e] == a && tris[t][(e + 1) % 3] == b) return true;
+    return false;
+  };
+  auto site_open_evidence = [&](index_t s) {
+    if (use_flags && !site_flag[s]) return false;
+    for (std::uint32_t p = 0; p < U.size[s]; ++p)
+      if (U.state[cand_off[s] + p] == 0) return true;
+    return false;
+  };
+  auto try_fill = [&](const std::vector<index_t>& loop, std::size_t evidence) {
+    if (loop.size() < 3 || loop.size() > options.max_fill_loop || 2 * evidence >= loop.size()) return;
+    std::vector<index_t> sorted_loop = loop;
+    std::sort(sorted_loop.begin(), sorted_loop.end());
+    if (std::adjacent_find(sorted_loop.begin(), sorted_loop.end()) != sorted_loop.end()) return;
+    int along = 0, against = 0;
+    for (std::size_t i = 0; i < loop.size(); ++i) {
+      const index_t a = loop[i], b = loop[(i + 1) % loop.size()];
+      const auto it = edge_tri.find(ekey(a, b));
+      if (it == edge_tri.end()) return;  // not a loop of mesh edges
+      (traverses(it->second, a, b) ? along : against) += 1;
+    }
+    if (along > 0 && against > 0) {
+      ++diag.holes_not_filled;
+      return;
+    }
+    std::vector<Triangle> add;
+    if (!triangulate_loop(loop, pos, edges, tri3, add)) {
+      ++diag.holes_not_filled;
+      return;
+    }
+    ++diag.holes_filled;
+    diag.fill_triangles += add.size();
+    for (Triangle t : add) {
+      if (along > 0) std::swap(t[1], t[2]);
+      const index_t id = static_cast<index_t>(tris.size());
+      tris.push_back(t);
+      for (int e = 0; e < 3; ++e) {
+        const std::uint64_t k = ekey(t[e], t[(e + 1) % 3]);
+        edges.insert(k);
+        edge_tri.emplace(k, id);
+      }
+      tri3.insert(tkey(t));
+    }
+  };
+
+  // ---- 3a. holes from umbrella gaps ----
+  {
+    // Gap corners per site: (site, start neighbour, end neighbour, open).
+    struct Corner {
+      index_t s, a, b;
+      bool open;
+    };
+    std::vector<std::size_t> coff(m + 1, 0);
+    std::vector<Corner> corners;
+    for (std::size_t i = 0; i < m; ++i) {
+      const std::size_t base = cand_off[i];
+      const std::uint32_t k = U.size[i];
+      std::uint32_t nk = 0;
+      for (std::uint32_t p = 0; p < k; ++p) nk += kept[base + p];
+      if (nk > 0 && nk < k) {
+        for (std::uint32_t p = 0; p < k; ++p) {
+          // A gap starts after a kept wedge p-1 at neighbour p.
+          const std::uint32_t pv = (p + k - 1) % k;
+          if (!kept[base + pv] || kept[base + p]) continue;
+          std::uint32_t e = p;
+          bool open = false;
+          while (!kept[base + e]) {
+            open |= U.state[base + e] == 0;
+            e = (e + 1) % k;
+          }
+          corners.push_back({static_cast<index_t>(i), U.nb[base + p], U.nb[base + e],
+                             open && (!use_flags || site_flag[i] != 0)});
+        }
+      }
+      coff[i + 1] = corners.size();
+    }
+    std::vector<std::uint8_t> done(corners.size(), 0);
+    auto corner_at = [&](index_t s, index_t from) -> std::size_t {
+      for (std::size_t c = coff[s]; c < coff[s + 1]; ++c)
+        if (corners[c].a == from || corners[c].b == from) return c;
+      return SIZE_MAX;
+    };
+    std::vector<index_t> loop;
+    for (std::size_t c0 = 0; c0 < corners.size(); ++c0) {
+      if (done[c0]) continue;
+      loop.clear();
+      std::size_t evidence = 0;
+      std::size_t c = c0;
+      index_t prev = corners[c0].a;
+      bool closed = false;
+      while (c != SIZE_MAX && !done[c]) {
+        done[c] = 1;
+        loop.push_back(corners[c].s);
+        evidence += corners[c].open;
+        const index_t next = corners[c].a == prev ? corners[c].b : corners[c].a;
+        prev = corners[c].s;
+        c = corner_at(next, prev);
+        if (c == c0) closed = true;
+      }
+      if (closed) try_fill(loop, evidence);
+    }
+  }
+
+  // ---- 3b. pinch removal and generic loop fill ----
+  for (int round = 0; round < options.repair_rounds; ++round) {
+    const std::size_t removed = remove_pinches(tris);
+    diag.pinch_triangles_removed += removed;
+    orient_triangles(tris);
+    index_mesh();
+    const std::size_t before = diag.holes_filled;
+    for (const auto& loop : boundary_loops(tris)) {
+      std::size_t evidence = 0;
+      for (const index_t s : loop) evidence += site_open_evidence(s);
+      try_fill(loop, evidence);
+    }
+    if (diag.holes_filled == before && removed == 0) break;
+  }
+  diag.pinch_triangles_removed += remove_pinches(tris);
+
+  // ---- 4. orientation, loops, output in point indices ----
+  const OrientationReport orep = orient_triangles(tris);
+  diag.components = orep.components;
+  diag.non_orientable_components = orep.non_orientable_components;
+  out.orientable = orep.orientable();
+  std::vector<std::uint8_t> used(m, 0);
+  for (const Triangle& t : tris)
+    for (const index_t s : t) used[s] = 1;
+  for (std::size_t i = 0; i < m; ++i) diag.isolated_sites += used[i] == 0;
+  out.boundary_loops = boundary_loops(tris);
+  for (auto& loop : out.boundary_loops)
+    for (auto& s : loop) s = adjacency.sites[s];
+  out.triangles = std::move(tris);
+  for (auto& t : out.triangles)
+    for (auto& s : t) s = adjacency.sites[s];
+  return out;
+}
+
+}  // namespace lfsrecon

@@ -1,0 +1,336 @@
+// Fair split tree build and near-pair generation (see lfsrecon/knn/fair_split_tree.hpp for the
+// contract and the separation argument). Build: O(n) per tree level, parallel_invoke above the
+// cutoff; node ids are assigned from per-subtree capacities (not by an atomic counter), so the
+// node array is identical for any thread count. Near pairs: parallel FindPairs into thread-local
+// buffers, then a CSR whose rows are sorted, so the result is schedule-independent.
+#include "lfsrecon/knn/fair_split_tree.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
+
+#include "knn_internal.hpp"
+#include "lfsrecon/core/error.hpp"
+
+namespace lfsrecon::detail {
+namespace {
+
+struct Box {
+  double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                  std::numeric_limits<double>::infinity()};
+  double hi[3] = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+                  -std::numeric_limits<double>::infinity()};
+  void grow(double px, double py, double pz) noexcept {
+    lo[0] = std::min(lo[0], px), hi[0] = std::max(hi[0], px);
+    lo[1] = std::min(lo[1], py), hi[1] = std::max(hi[1], py);
+    lo[2] = std::min(lo[2], pz), hi[2] = std::max(hi[2], pz);
+  }
+  void merge(const Box& b) noexcept {
+    for (int d = 0; d < 3; ++d) lo[d] = std::min(lo[d], b.lo[d]), hi[d] = std::max(hi[d], b.hi[d]);
+  }
+};
+
+// Beyond this depth every split is a median split, which bounds the depth by
+// kMidpointDepth + log2(n) even for adversarial (e.g. geometrically spaced) inputs.
+constexpr int kMidpointDepth = 48;
+
+struct Builder {
+  double* x;
+  double* y;
+  double* z;
+  index_t* perm;
+  FstNode* nodes;
+  std::size_t min_leaf;
+  std::size_t cutoff;
+
+  // Upper bound on the nodes of a subtree with m points: leaves hold >= min_leaf points, so a
+  // subtree has at most m / min_leaf leaves (one leaf when m < min_leaf, only possible at the root).
+  [[nodiscard]] std::size_t capacity(std::size_t m) const noexcept {
+    return m < min_leaf ? 1 : 2 * (m / min_leaf) - 1;
+  }
+
+  [[nodiscard]] double* axis(int d) const noexcept { return d == 0 ? x : (d == 1 ? y : z); }
+
+  void swap_points(std::size_t i, std::size_t j) const noexcept {
+    std::swap(x[i], x[j]);
+    std::swap(y[i], y[j]);
+    std::swap(z[i], z[j]);
+    std::swap(perm[i], perm[j]);
+  }
+
+  [[nodiscard]] Box box_of(std::size_t b, std::size_t e) const noexcept {
+    Box box;
+    for (std::size_t i = b; i < e; ++i) box.grow(x[i], y[i], z[i]);
+    return box;
+  }
+
+  // Quickselect (Hoare/Wirth) on axis d: afterwards c[i] <= c[t] <= c[j] for i < t < j.
+  void select(std::size_t b, std::size_t e, std::size_t t, int d) const noexcept {
+    const double* c = axis(d);
+    const auto tt = static_cast<std::ptrdiff_t>(t);
+    auto l = static_cast<std::ptrdiff_t>(b), r = static_cast<std::ptrdiff_t>(e) - 1;
+    while (l < r) {
+      const double pivot = c[tt];
+      std::ptrdiff_t i = l, j = r;
+      do {
+        while (c[i] < pivot) ++i;
+        while (pivot < c[j]) --j;
+        if (i <= j) {
+          swap_points(static_cast<std::size_t>(i), static_cast<std::size_t>(j));
+          ++i;
+          --j;
+        }
+      } while (i <= j);
+      if (j < tt) l = i;
+      if (tt < i) r = j;
+    }
+  }
+
+  void make_leaf(FstNode& node, std::size_t b, std::size_t e, bool coincident) const {
+    node.left = invalid_index;
+    // Coincident points: order by input index, so a query needs only the first k of them.
+    if (coincident) std::sort(perm + b, perm + e);
+  }
+
+  void build(std::size_t id, std::size_t b, std::size_t e, const Box& box, int depth) const {
+    FstNode& node = nodes[id];
+    for (int d = 0; d < 3; ++d) node.lo[d] = box.lo[d], node.hi[d] = box.hi[d];
+    node.begin = static_cast<index_t>(b);
+    node.end = static_cast<index_t>(e);
+    const std::size_t m = e - b;
+    int dim = 0;
+    double extent = box.hi[0] - box.lo[0];
+    for (int d = 1; d < 3; ++d) {
+      if (box.hi[d] - box.lo[d] > extent) extent = box.hi[d] - box.lo[d], dim = d;
+    }
+    const bool coincident = !(extent > 0);
+    if (m < 2 * min_leaf || coincident) {
+      make_leaf(node, b, e, coincident);
+      return;
+    }
+    const double* c = axis(dim);
+    Box left_box, right_box;
+    std::size_t cut = b;
+    bool balanced = false;
+    if (depth < kMidpointDepth) {
+      const double mid = box.lo[dim] + 0.5 * extent;
+      std::size_t i = b, j = e;  // [b, i) < mid <= [j, e)
+      while (true) {
+        while (i < j && c[i] < mid) left_box.grow(x[i], y[i], z[i]), ++i;
+        while (i < j && !(c[j - 1] < mid)) right_box.grow(x[j - 1], y[j - 1], z[j - 1]), --j;
+        if (i >= j) break;
+        swap_points(i, j - 1);
+        left_box.grow(x[i], y[i], z[i]), ++i;
+        right_box.grow(x[j - 1], y[j - 1], z[j - 1]), --j;
+      }
+      cut = i;
+      balanced = cut - b >= min_leaf && e - cut >= min_leaf;
+    }
+    if (!balanced) {
+      // The midpoint leaves a side too small for the bucket corollary: cut at the median instead
+      // (both sides then hold >= min_leaf points because m >= 2 * min_leaf).
+      cut = b + m / 2;
+      select(b, e, cut, dim);
+      left_box = box_of(b, cut);
+      right_box = box_of(cut, e);
+    }
+    const std::size_t left_id = id + 1;
+    const std::size_t right_id = left_id + capacity(cut - b);
+    node.left = static_cast<index_t>(left_id);
+    node.right = static_cast<index_t>(right_id);
+    if (m >= cutoff) {
+      tbb::parallel_invoke([&] { build(left_id, b, cut, left_box, depth + 1); },
+                           [&] { build(right_id, cut, e, right_box, depth + 1); });
+    } else {
+      build(left_id, b, cut, left_box, depth + 1);
+      build(right_id, cut, e, right_box, depth + 1);
+    }
+  }
+};
+
+[[nodiscard]] double diam2(const FstNode& a) noexcept {
+  const double ex = a.hi[0] - a.lo[0];
+  const double ey = a.hi[1] - a.lo[1];
+  const double ez = a.hi[2] - a.lo[2];
+  return ex * ex + ey * ey + ez * ez;
+}
+
+struct PairFinder {
+  const FstNode* nodes;
+  double c2;
+  std::size_t cutoff;
+  tbb::enumerable_thread_specific<std::vector<std::uint64_t>>* out;
+
+  [[nodiscard]] bool separated(const FstNode& a, const FstNode& b) const noexcept {
+    return box_distance2(a, b) > c2 * std::max(diam2(a), diam2(b));
+  }
+
+  void find(index_t ia, index_t ib) const {
+    const FstNode& a = nodes[ia];
+    const FstNode& b = nodes[ib];
+    if (separated(a, b)) return;
+    if (a.is_leaf() && b.is_leaf()) {
+      const index_t la = std::min(a.right, b.right), lb = std::max(a.right, b.right);
+      out->local().push_back((static_cast<std::uint64_t>(la) << 32) | lb);
+      return;
+    }
+    const bool split_a = b.is_leaf() || (!a.is_leaf() && diam2(a) >= diam2(b));
+    const index_t s = split_a ? ia : ib;
+    const index_t other = split_a ? ib : ia;
+    const index_t c0 = nodes[s].left, c1 = nodes[s].right;
+    if (static_cast<std::size_t>(a.size()) + b.size() >= cutoff) {
+      tbb::parallel_invoke([&] { find(c0, other); }, [&] { find(c1, other); });
+    } else {
+      find(c0, other);
+      find(c1, other);
+    }
+  }
+
+  void visit(index_t u) const {
+    const FstNode& node = nodes[u];
+    if (node.is_leaf()) return;
+    if (node.size() >= cutoff) {
+      tbb::parallel_invoke([&] { visit(node.left); }, [&] { visit(node.right); },
+                           [&] { find(node.left, node.right); });
+    } else {
+      visit(node.left);
+      visit(node.right);
+      find(node.left, node.right);
+    }
+  }
+};
+
+}  // namespace
+
+double box_distance2(const FstNode& a, const FstNode& b) noexcept {
+  double g[3];
+  for (int d = 0; d < 3; ++d) {
+    g[d] = std::max(std::max(b.lo[d] - a.hi[d], a.lo[d] - b.hi[d]), 0.0);  // branch-free gap
+  }
+  return g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+}
+
+FairSplitTree build_fair_split_tree(const PointView& points, const FairSplitTreeOptions& options) {
+  if (options.min_leaf == 0) throw Error(ErrorCode::invalid_argument, "build_fair_split_tree: min_leaf must be >= 1");
+  const std::size_t n = points.size();
+  if (n >= static_cast<std::size_t>(invalid_index))
+    throw Error(ErrorCode::invalid_argument,
+                "build_fair_split_tree: " + std::to_string(n) + " points exceed the 32-bit index range");
+  FairSplitTree t;
+  t.min_leaf = options.min_leaf;
+  if (n == 0) return t;
+  t.x.resize(n);
+  t.y.resize(n);
+  t.z.resize(n);
+  t.perm.resize(n);
+
+  // Copy to SoA, check finiteness and compute the root box in one parallel pass. min/max are exact
+  // and order-independent, so combining per-thread boxes is deterministic.
+  std::atomic<std::size_t> first_bad{std::numeric_limits<std::size_t>::max()};
+  tbb::enumerable_thread_specific<Box> boxes;
+  const auto* base = static_cast<const unsigned char*>(points.data());
+  const std::size_t stride = points.stride_bytes();
+  with_scalar(points, [&](auto tag) {
+    using T = std::remove_cv_t<std::remove_pointer_t<decltype(tag)>>;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+      Box& box = boxes.local();
+      for (std::size_t i = r.begin(); i < r.end(); ++i) {
+        const double px = view_coord<T>(base, stride, i, 0);
+        const double py = view_coord<T>(base, stride, i, 1);
+        const double pz = view_coord<T>(base, stride, i, 2);
+        if (!(std::isfinite(px) && std::isfinite(py) && std::isfinite(pz))) {
+          std::size_t cur = first_bad.load(std::memory_order_relaxed);
+          while (i < cur && !first_bad.compare_exchange_weak(cur, i, std::memory_order_relaxed)) {
+          }
+          return;
+        }
+        t.x[i] = px, t.y[i] = py, t.z[i] = pz;
+        t.perm[i] = static_cast<index_t>(i);
+        box.grow(px, py, pz);
+      }
+    });
+  });
+  if (first_bad.load() != std::numeric_limits<std::size_t>::max())
+    throw Error(ErrorCode::invalid_argument, "build_fair_split_tree: point " + std::to_string(first_bad.load()) +
+                                                 " has a non-finite coordinate (expected finite x, y, z)");
+  Box root;
+  for (const Box& b : boxes) root.merge(b);
+
+  Builder builder{t.x.data(), t.y.data(), t.z.data(), t.perm.data(), nullptr, options.min_leaf,
+                  std::max<std::size_t>(options.parallel_cutoff, 2 * options.min_leaf)};
+  t.nodes.resize(builder.capacity(n));
+  builder.nodes = t.nodes.data();
+  builder.build(0, 0, n, root, 0);
+
+  // Node ids follow a preorder with gaps, so increasing ids visit the leaves in point order.
+  for (std::size_t id = 0; id < t.nodes.size(); ++id) {
+    FstNode& node = t.nodes[id];
+    if (node.end > node.begin && node.is_leaf()) {
+      node.right = static_cast<index_t>(t.leaves.size());
+      t.leaves.push_back(static_cast<index_t>(id));
+      t.max_leaf_size = std::max<std::size_t>(t.max_leaf_size, node.size());
+    }
+  }
+  return t;
+}
+
+NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::size_t parallel_cutoff) {
+  if (!(separation >= 2.0) || !std::isfinite(separation))
+    throw Error(ErrorCode::invalid_argument,
+                "near_leaf_pairs: separation " + std::to_string(separation) + " is not a finite value >= 2");
+  const std::size_t leaves = tree.leaves.size();
+  NearPairs np;
+  np.offsets.assign(leaves + 1, 0);
+  if (leaves < 2) return np;
+
+  tbb::enumerable_thread_specific<std::vector<std::uint64_t>> buffers;
+  const double half = separation / 2;
+  PairFinder finder{tree.nodes.data(), half * half, std::max<std::size_t>(parallel_cutoff, 1), &buffers};
+  finder.visit(0);
+
+  for (const auto& buf : buffers) {
+    for (const std::uint64_t p : buf) {
+      ++np.offsets[(p >> 32) + 1];
+      ++np.offsets[(p & 0xffffffffu) + 1];
+    }
+  }
+  for (std::size_t a = 0; a < leaves; ++a) np.offsets[a + 1] += np.offsets[a];
+  np.partners.resize(np.offsets[leaves]);
+  {
+    std::vector<index_t> cursor(np.offsets.begin(), np.offsets.end() - 1);
+    for (const auto& buf : buffers) {
+      for (const std::uint64_t p : buf) {
+        const auto a = static_cast<index_t>(p >> 32), b = static_cast<index_t>(p & 0xffffffffu);
+        np.partners[cursor[a]++] = b;
+        np.partners[cursor[b]++] = a;
+      }
+    }
+  }
+  buffers.clear();
+  // Rows sorted by (box distance, leaf id): deterministic, and lets the kNN kernel stop at the
+  // first partner whose box is beyond every query's current k-th distance.
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    std::vector<std::pair<double, index_t>> row;
+    for (std::size_t a = r.begin(); a < r.end(); ++a) {
+      const FstNode& na = tree.nodes[tree.leaves[a]];
+      row.clear();
+      for (index_t e = np.offsets[a]; e < np.offsets[a + 1]; ++e) {
+        const index_t b = np.partners[e];
+        row.emplace_back(box_distance2(na, tree.nodes[tree.leaves[b]]), b);
+      }
+      std::sort(row.begin(), row.end());
+      for (std::size_t e = 0; e < row.size(); ++e) np.partners[np.offsets[a] + e] = row[e].second;
+    }
+  });
+  return np;
+}
+
+}  // namespace lfsrecon::detail

@@ -1,0 +1,645 @@
+// Step 7: reinsertion by location walk, split/attach and intrinsic Lawson flips (see
+// reinsert_points.hpp).
+#include "lfsrecon/reinsert/reinsert_points.hpp"
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <tuple>
+
+#include "lfsrecon/core/error.hpp"
+
+namespace lfsrecon {
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+constexpr double kFlipTol = 1e-10;  // cot-sum slack: co-circular quads must not flip back and forth
+
+// Triangle mesh with edge adjacency (adj[t][k] = triangle across edge (T[t][k], T[t][k+1])) and one
+// incident triangle per vertex. Orientation-free navigation (finds edges by vertex sets), so a
+// non-orientable mesh is handled; flips refuse seam edges.
+class FlipMesh {
+ public:
+  FlipMesh(std::vector<Vec3>&& pos, const ReinsertOptions& opt) : P(std::move(pos)), opt_(opt) {
+    vt.assign(P.size(), invalid_index);
+  }
+
+  std::vector<Vec3> P;
+  std::vector<Triangle> T;
+  std::vector<std::array<index_t, 3>> A;
+  std::vector<index_t> vt;
+  ReinsertDiagnostics d;
+  std::size_t flip_cap = 0;
+
+  void build(const std::vector<Triangle>& tris) {
+    T = tris;
+    A.assign(T.size(), {invalid_index, invalid_index, invalid_index});
+    struct He {
+      std::uint64_t key;
+      index_t t;
+      std::uint32_t k;
+    };
+    std::vector<He> he;
+    he.reserve(3 * T.size());
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (std::uint32_t k = 0; k < 3; ++k) {
+        const index_t a = T[t][k], b = T[t][(k + 1) % 3];
+        he.push_back({a < b ? (std::uint64_t{a} << 32 | b) : (std::uint64_t{b} << 32 | a), static_cast<index_t>(t), k});
+        vt[a] = static_cast<index_t>(t);
+      }
+    std::sort(he.begin(), he.end(), [](const He& x, const He& y) { return std::tie(x.key, x.t, x.k) < std::tie(y.key, y.t, y.k); });
+    for (std::size_t i = 0; i < he.size();) {
+      std::size_t e = i;
+      while (e < he.size() && he[e].key == he[i].key) ++e;
+      if (e - i == 2) {
+        A[he[i].t][he[i].k] = he[i + 1].t;
+        A[he[i + 1].t][he[i + 1].k] = he[i].t;
+      }
+      i = e;
+    }
+  }
+
+  static int slot_of_vertex(const Triangle& t, index_t v) { return t[0] == v ? 0 : t[1] == v ? 1 : t[2] == v ? 2 : -1; }
+  // Slot of undirected edge {a,b} in triangle t, or -1.
+  int slot_of_edge(index_t t, index_t a, index_t b) const {
+    for (int k = 0; k < 3; ++k) {
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3];
+      if ((x == a && y == b) || (x == b && y == a)) return k;
+    }
+    return -1;
+  }
+  void relink(index_t u, index_t a, index_t b, index_t from, index_t to) {
+    if (u == invalid_index) return;
+    const int k = slot_of_edge(u, a, b);
+    if (k >= 0 && A[u][k] == from) A[u][k] = to;
+  }
+  Vec3 normal(index_t t) const {
+    const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
+    return (b - a).cross(c - a);
+  }
+
+  // True if a and b are joined by an edge: rotate around a through its fan (both directions).
+  bool has_edge(index_t a, index_t b) const {
+    const index_t t0 = vt[a];
+    if (t0 == invalid_index) return false;
+    for (int dir = 0; dir < 2; ++dir) {
+      index_t t = t0;
+      // Leave t0 through the edge (a, T[t0][k+1]) for dir 0 and (a, T[t0][k+2]) for dir 1.
+      int ka = slot_of_vertex(T[t], a);
+      index_t q = T[t][(ka + 1 + dir) % 3];
+      for (std::size_t guard = 0; guard < 4096; ++guard) {
+        const int k = slot_of_vertex(T[t], a);
+        if (T[t][(k + 1) % 3] == b || T[t][(k + 2) % 3] == b) return true;
+        const int e = slot_of_edge(t, a, q);
+        const index_t u = A[t][e];
+        if (u == invalid_index) break;
+        if (u == t0) return false;  // closed fan fully visited
+        const int ku = slot_of_vertex(T[u], a);
+        const index_t r1 = T[u][(ku + 1) % 3], r2 = T[u][(ku + 2) % 3];
+        q = r1 == q ? r2 : r1;
+        t = u;
+      }
+    }
+    return false;
+  }
+
+  static double cot(const Vec3& apex, const Vec3& p1, const Vec3& p2) {
+    const Vec3 e1 = p1 - apex, e2 = p2 - apex;
+    const double c = e1.cross(e2).norm();
+    const double dt = e1.dot(e2);
+    if (!(c > 0)) return dt < 0 ? -1e300 : 1e300;
+    return dt / c;
+  }
+
+  // Flips edge slot k of t if it is not locally Delaunay and the flip is allowed. Returns the two
+  // new triangles through `out` (t, u) when flipped.
+  bool try_flip(index_t t, int k, index_t& u_out) {
+    const index_t u = A[t][k];
+    if (u == invalid_index) return false;
+    const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
+    const int ku = slot_of_edge(u, x, y);
+    if (ku < 0) return false;
+    if (T[u][ku] == x) {  // same direction in both: seam of a non-orientable mesh
+      ++d.flips_refused_seam;
+      return false;
+    }
+    const index_t w = T[u][(ku + 2) % 3];
+    if (w == p) return false;
+    if (!(cot(P[p], P[x], P[y]) + cot(P[w], P[y], P[x]) < -kFlipTol)) return false;
+    if (d.flips >= flip_cap) {
+      d.flip_cap_reached = true;
+      return false;
+    }
+    const Vec3 n_old = normal(t).normalized() + normal(u).normalized();
+    const Vec3 n1 = (P[x] - P[p]).cross(P[w] - P[p]);  // (p, x, w)
+    const Vec3 n2 = (P[y] - P[w]).cross(P[p] - P[w]);  // (w, y, p)
+    const double l1 = n1.norm(), l2 = n2.norm();
+    if (!(l1 > 0 && l2 > 0) || n1.dot(n2) < opt_.fold_cos * l1 * l2 || n1.dot(n_old) <= 0 || n2.dot(n_old) <= 0) {
+      ++d.flips_refused_fold;
+      return false;
+    }
+    if (has_edge(p, w)) {
+      ++d.flips_refused_existing;
+      return false;
+    }
+    const index_t a_yp = A[t][(k + 1) % 3], a_px = A[t][(k + 2) % 3];
+    const index_t a_xw = A[u][(ku + 1) % 3], a_wy = A[u][(ku + 2) % 3];
+    T[t] = {p, x, w};
+    A[t] = {a_px, a_xw, u};
+    T[u] = {w, y, p};
+    A[u] = {a_wy, a_yp, t};
+    relink(a_xw, x, w, u, t);
+    relink(a_yp, y, p, t, u);
+    vt[x] = t;
+    vt[p] = t;
+    vt[w] = t;
+    vt[y] = u;
+    ++d.flips;
+    u_out = u;
+    return true;
+  }
+
+  // Lawson legalisation around the new vertex p: stack of triangles whose edge opposite p is checked.
+  void legalize(index_t p, std::vector<index_t>& stack) {
+    while (!stack.empty()) {
+      const index_t t = stack.back();
+      stack.pop_back();
+      const int kp = slot_of_vertex(T[t], p);
+      if (kp < 0) continue;
+      const int k = (kp + 1) % 3;  // edge opposite p
+      index_t u = invalid_index;
+      if (try_flip(t, k, u)) {
+        stack.push_back(t);
+        stack.push_back(u);
+      }
+    }
+  }
+
+  void global_pass() {
+    std::vector<std::pair<index_t, int>> queue;
+    queue.reserve(3 * T.size());
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] != invalid_index && A[t][k] > t) queue.emplace_back(static_cast<index_t>(t), k);
+    std::reverse(queue.begin(), queue.end());  // pop_back takes the lowest triangle first
+    while (!queue.empty()) {
+      const auto [t, k] = queue.back();
+      queue.pop_back();
+      index_t u = invalid_index;
+      if (try_flip(t, k, u)) {
+        for (int e = 0; e < 3; ++e) {
+          queue.emplace_back(t, e);
+          queue.emplace_back(u, e);
+        }
+      }
+    }
+  }
+
+  // --- insertion primitives ---
+  void split_triangle(index_t t, index_t p, std::vector<index_t>& stack) {
+    const index_t a = T[t][0], b = T[t][1], c = T[t][2];
+    const index_t n0 = A[t][0], n1 = A[t][1], n2 = A[t][2];
+    const index_t t1 = static_cast<index_t>(T.size()), t2 = t1 + 1;
+    T[t] = {a, b, p};
+    A[t] = {n0, t1, t2};
+    T.push_back({b, c, p});
+    A.push_back({n1, t2, t});
+    T.push_back({c, a, p});
+    A.push_back({n2, t, t1});
+    relink(n1, b, c, t, t1);
+    relink(n2, c, a, t, t2);
+    vt[a] = t;
+    vt[b] = t;
+    vt[c] = t1;
+    vt[p] = t;
+    stack.insert(stack.end(), {t, t1, t2});
+    ++d.triangle_splits;
+  }
+
+  // Splits one side (triangle t, edge slot k) into (s0, p, z) [kept in t] and (p, s1, z) [new].
+  // Returns the new triangle; the p-edges' outer adjacency (slot 0 of both) is left for the caller.
+  index_t split_side(index_t t, int k, index_t p) {
+    const index_t s0 = T[t][k], s1 = T[t][(k + 1) % 3], z = T[t][(k + 2) % 3];
+    const index_t a_s1z = A[t][(k + 1) % 3], a_zs0 = A[t][(k + 2) % 3];
+    const index_t t1 = static_cast<index_t>(T.size());
+    T[t] = {s0, p, z};
+    A[t] = {invalid_index, t1, a_zs0};
+    T.push_back({p, s1, z});
+    A.push_back({invalid_index, a_s1z, t});
+    relink(a_s1z, s1, z, t, t1);
+    vt[s0] = t;
+    vt[z] = t;
+    vt[p] = t;
+    vt[s1] = t1;
+    return t1;
+  }
+
+  void split_edge(index_t t, int k, index_t p, std::vector<index_t>& stack) {
+    const index_t x = T[t][k];
+    const index_t u = A[t][k];
+    const index_t y = T[t][(k + 1) % 3];
+    const index_t t1 = split_side(t, k, p);  // t: (x, p, .), t1: (p, y, .)
+    stack.insert(stack.end(), {t, t1});
+    if (u != invalid_index) {
+      const int ku = slot_of_edge(u, x, y);
+      const index_t s0 = T[u][ku];
+      const index_t u1 = split_side(u, ku, p);  // u: (s0, p, .), u1: (p, s1, .)
+      const index_t ux = s0 == x ? u : u1, uy = s0 == x ? u1 : u;
+      A[t][0] = ux;
+      A[t1][0] = uy;
+      A[ux][0] = t;
+      A[uy][0] = t1;
+      stack.insert(stack.end(), {u, u1});
+    }
+    ++d.edge_splits;
+  }
+
+  bool attach(index_t t, int k, index_t p, std::vector<index_t>& stack) {
+    const index_t x = T[t][k], y = T[t][(k + 1) % 3];
+    const Vec3 nt = normal(t);
+    const Vec3 nn = (P[x] - P[y]).cross(P[p] - P[y]);  // (y, x, p)
+    if (!(nn.norm() > 0) || nn.dot(nt) < opt_.fold_cos * nn.norm() * nt.norm()) return false;
+    const index_t n = static_cast<index_t>(T.size());
+    T.push_back({y, x, p});
+    A.push_back({t, invalid_index, invalid_index});
+    A[t][k] = n;
+    vt[p] = n;
+    stack.push_back(n);
+    ++d.boundary_attachments;
+    return true;
+  }
+
+  enum class Located { inside, outside, failed };
+  // Walk from t0 towards p. On success: t and barycentrics (inside) or t and the boundary slot k (outside).
+  Located locate(const Vec3& p, index_t t0, index_t& t_out, std::array<double, 3>& bary, int& k_out) const {
+    index_t t = t0, prev = invalid_index;
+    for (std::size_t step = 0; step < opt_.max_walk; ++step) {
+      const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
+      const Vec3 nrm = (b - a).cross(c - a);
+      const double n2 = nrm.squaredNorm();
+      if (!(n2 > 0)) return Located::failed;
+      bary[0] = (c - b).cross(p - b).dot(nrm) / n2;
+      bary[1] = (a - c).cross(p - c).dot(nrm) / n2;
+      bary[2] = 1.0 - bary[0] - bary[1];
+      // Edge opposite vertex i is slot (i + 1) % 3.
+      int order[3] = {0, 1, 2};
+      std::sort(order, order + 3, [&](int i, int j) { return bary[i] < bary[j]; });
+      if (bary[order[0]] >= -opt_.on_edge_tolerance) {
+        t_out = t;
+        return Located::inside;
+      }
+      index_t next = invalid_index;
+      int kb = -1;
+      for (int r = 0; r < 3 && bary[order[r]] < -opt_.on_edge_tolerance; ++r) {
+        const int k = (order[r] + 1) % 3;
+        const index_t u = A[t][k];
+        if (u == invalid_index) {
+          if (kb < 0) kb = k;
+          continue;
+        }
+        if (u == prev && r + 1 < 3 && bary[order[r + 1]] < -opt_.on_edge_tolerance) continue;  // avoid ping-pong
+        next = u;
+        break;
+      }
+      if (next == invalid_index) {
+        if (kb < 0) return Located::failed;
+        t_out = t;
+        k_out = kb;
+        return Located::outside;
+      }
+      prev = t;
+      t = next;
+    }
+    return Located::failed;
+  }
+
+  // Fallback when the greedy walk cycles (it can on a coarse curved mesh): breadth-first search over
+  // the triangles near t0; the triangle containing p's projection with p nearest to its plane wins,
+  // else the boundary edge of the visited triangles that p lies beyond, nearest first.
+  Located locate_by_search(const Vec3& p, index_t t0, index_t& t_out, std::array<double, 3>& bary, int& k_out) {
+    search_list.clear();
+    search_list.push_back(t0);
+    if (search_stamp.size() < T.size()) search_stamp.resize(T.size() + T.size() / 2 + 16, 0);
+    ++search_epoch;
+    search_stamp[t0] = search_epoch;
+    double best_in = std::numeric_limits<double>::infinity(), best_out = best_in;
+    index_t tin = invalid_index, tout = invalid_index;
+    int kout = -1;
+    std::array<double, 3> bin{};
+    for (std::size_t q = 0; q < search_list.size() && q < 4 * opt_.max_walk; ++q) {
+      const index_t t = search_list[q];
+      const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
+      const Vec3 nrm = (b - a).cross(c - a);
+      const double n2 = nrm.squaredNorm();
+      if (n2 > 0) {
+        std::array<double, 3> l{};
+        l[0] = (c - b).cross(p - b).dot(nrm) / n2;
+        l[1] = (a - c).cross(p - c).dot(nrm) / n2;
+        l[2] = 1.0 - l[0] - l[1];
+        const double h = std::fabs((p - a).dot(nrm)) / std::sqrt(n2);
+        if (std::min({l[0], l[1], l[2]}) >= -opt_.on_edge_tolerance) {
+          if (h < best_in) best_in = h, tin = t, bin = l;
+        } else {
+          for (int i = 0; i < 3; ++i) {
+            const int e = (i + 1) % 3;
+            if (A[t][e] != invalid_index || !(l[i] < 0)) continue;
+            const double dist = (p - 0.5 * (P[T[t][e]] + P[T[t][(e + 1) % 3]])).norm();
+            if (dist < best_out) best_out = dist, tout = t, kout = e;
+          }
+        }
+      }
+      for (int e = 0; e < 3; ++e) {
+        const index_t u = A[t][e];
+        if (u == invalid_index || search_stamp[u] == search_epoch) continue;
+        search_stamp[u] = search_epoch;
+        search_list.push_back(u);
+      }
+    }
+    if (tin != invalid_index) {
+      t_out = tin;
+      bary = bin;
+      return Located::inside;
+    }
+    if (tout != invalid_index) {
+      t_out = tout;
+      k_out = kout;
+      return Located::outside;
+    }
+    // No triangle holds the projection and no boundary is near: p lies in the normal cone of a
+    // convex vertex of the (coarse) mesh, where the projections onto all adjacent planes miss their
+    // triangles. Take the visited triangle with the largest minimum coordinate and clamp.
+    double best_min = -0.5;
+    for (const index_t t : search_list) {
+      std::array<double, 3> l{};
+      if (!barycentric(p, t, l)) continue;
+      const double mn = std::min({l[0], l[1], l[2]});
+      if (mn > best_min) best_min = mn, tin = t, bin = l;
+    }
+    if (tin == invalid_index) return Located::failed;
+    double sum = 0;
+    for (double& x : bin) sum += (x = std::max(x, 0.0));
+    for (double& x : bin) x /= sum;
+    t_out = tin;
+    bary = bin;
+    ++clamped;
+    return Located::inside;
+  }
+
+  bool barycentric(const Vec3& p, index_t t, std::array<double, 3>& l) const {
+    const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
+    const Vec3 nrm = (b - a).cross(c - a);
+    const double n2 = nrm.squaredNorm();
+    if (!(n2 > 0)) return false;
+    l[0] = (c - b).cross(p - b).dot(nrm) / n2;
+    l[1] = (a - c).cross(p - c).dot(nrm) / n2;
+    l[2] = 1.0 - l[0] - l[1];
+    return true;
+  }
+
+  // Projection of p falls on vertex v of t: among v's triangles, the one where p's smallest
+  // coordinate is largest (p is above v, off the surface, so some neighbouring plane sees it inside).
+  index_t best_in_star(const Vec3& p, index_t v, std::array<double, 3>& bary) const {
+    index_t best = invalid_index;
+    double best_min = -std::numeric_limits<double>::infinity();
+    const index_t t0 = vt[v];
+    for (int dir = 0; dir < 2; ++dir) {
+      index_t t = t0;
+      const int ka = slot_of_vertex(T[t], v);
+      index_t q = T[t][(ka + 1 + dir) % 3];
+      for (std::size_t guard = 0; guard < 4096; ++guard) {
+        std::array<double, 3> l{};
+        if (barycentric(p, t, l) && std::min({l[0], l[1], l[2]}) > best_min) best_min = std::min({l[0], l[1], l[2]}), best = t, bary = l;
+        const int e = slot_of_edge(t, v, q);
+        const index_t u = A[t][e];
+        if (u == invalid_index || u == t0) break;
+        const int ku = slot_of_vertex(T[u], v);
+        const index_t r1 = T[u][(ku + 1) % 3], r2 = T[u][(ku + 2) % 3];
+        q = r1 == q ? r2 : r1;
+        t = u;
+      }
+    }
+    return best;
+  }
+
+  std::vector<index_t> search_list;
+  std::vector<std::uint32_t> search_stamp;
+  std::uint32_t search_epoch = 0;
+  std::size_t walk_failures = 0, attach_refusals = 0, clamped = 0, vertex_hits = 0;
+
+  enum class Insert { ok, duplicate, failed };
+  Insert insert(index_t p, index_t start, std::vector<index_t>& stack) {
+    index_t t = invalid_index;
+    std::array<double, 3> bary{};
+    int k = -1;
+    Located where = locate(P[p], start, t, bary, k);
+    stack.clear();
+    if (where == Located::failed) where = locate_by_search(P[p], start, t, bary, k);
+    if (where == Located::failed) {
+      ++walk_failures;
+      return Insert::failed;
+    }
+    if (where == Located::outside) {
+      if (!attach(t, k, p, stack)) {
+        ++attach_refusals;
+        return Insert::failed;
+      }
+    } else {
+      for (int i = 0; i < 3; ++i)
+        if (P[T[t][i]] == P[p]) return Insert::duplicate;
+      int small = 0, which = -1;
+      for (int i = 0; i < 3; ++i)
+        if (bary[i] <= opt_.on_edge_tolerance) {
+          ++small;
+          which = i;
+        }
+      if (small >= 2) {
+        // Projection on a vertex: a true duplicate, or p above that vertex (retry in its star).
+        int big = 0;
+        for (int i = 1; i < 3; ++i)
+          if (bary[i] > bary[big]) big = i;
+        const index_t v = T[t][big];
+        const double scale = (P[T[t][0]] - P[T[t][1]]).norm() + (P[T[t][1]] - P[T[t][2]]).norm();
+        if ((P[v] - P[p]).norm() <= 1e-12 * scale) return Insert::duplicate;
+        const index_t t2 = best_in_star(P[p], v, bary);
+        if (t2 == invalid_index) return Insert::failed;
+        t = t2;
+        small = 0;
+        for (int i = 0; i < 3; ++i)
+          if (bary[i] <= opt_.on_edge_tolerance) {
+            ++small;
+            which = i;
+          }
+        if (small >= 2) {
+          ++vertex_hits;
+          return Insert::failed;
+        }
+      }
+      if (small == 1) split_edge(t, (which + 1) % 3, p, stack);
+      else split_triangle(t, p, stack);
+    }
+    legalize(p, stack);
+    return Insert::ok;
+  }
+
+ private:
+  const ReinsertOptions& opt_;
+};
+
+std::vector<Vec3> copy_points(const PointView& points) {
+  std::vector<Vec3> P(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) P[i] = points.point(i);
+  return P;
+}
+
+}  // namespace
+
+std::size_t delaunay_flip_pass(const PointView& points, std::vector<Triangle>& triangles, const ReinsertOptions& options) {
+  for (const Triangle& t : triangles)
+    for (const index_t v : t)
+      if (v >= points.size()) throw Error(ErrorCode::invalid_argument, "delaunay_flip_pass: triangle index >= point count");
+  FlipMesh mesh(copy_points(points), options);
+  mesh.build(triangles);
+  mesh.flip_cap = 64 * triangles.size() + 1024;
+  mesh.global_pass();
+  triangles = mesh.T;
+  return mesh.d.flips;
+}
+
+ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
+                                  std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
+                                  const ReinsertOptions& options) {
+  const std::size_t n = points.size();
+  if (graph.vertex_count() != n || owner.size() != n || hop.size() != n)
+    throw Error(ErrorCode::invalid_argument, "reinsert_points: graph, owner and hop must have one entry per point (" +
+                                                 std::to_string(n) + ")");
+  for (std::size_t t = 0; t < site_mesh.triangles.size(); ++t)
+    for (const index_t v : site_mesh.triangles[t])
+      if (v >= n)
+        throw Error(ErrorCode::invalid_argument, "reinsert_points: site triangle " + std::to_string(t) + " has an index >= n");
+
+  FlipMesh mesh(copy_points(points), options);
+  mesh.build(site_mesh.triangles);
+  mesh.flip_cap = 64 * n + 4096;
+  if (options.delaunay_passes) mesh.global_pass();
+
+  // Order: region, hop, index. Points already in the mesh (sites with triangles) are skipped.
+  std::vector<index_t> order;
+  order.reserve(n);
+  for (std::size_t v = 0; v < n; ++v) {
+    if (mesh.vt[v] != invalid_index) continue;
+    if (owner[v] == invalid_index) {
+      ++mesh.d.unowned;
+      continue;
+    }
+    order.push_back(static_cast<index_t>(v));
+  }
+  std::sort(order.begin(), order.end(), [&](index_t a, index_t b) {
+    return std::tie(owner[a], hop[a], a) < std::tie(owner[b], hop[b], b);
+  });
+
+  std::vector<index_t> stack;
+  std::vector<index_t> failed;
+  auto start_of = [&](index_t p) -> index_t {
+    // Closest inserted graph neighbour one hop nearer the site; else any inserted neighbour; else the site.
+    index_t best = invalid_index, any = invalid_index;
+    double best_d = std::numeric_limits<double>::infinity(), any_d = best_d;
+    for (const index_t q : graph.neighbours_of(p)) {
+      if (mesh.vt[q] == invalid_index) continue;
+      const double dd = (mesh.P[q] - mesh.P[p]).squaredNorm();
+      if (owner[q] == owner[p] && hop[q] + 1 == hop[p]) {
+        if (dd < best_d) best_d = dd, best = q;
+      } else if (dd < any_d) {
+        any_d = dd, any = q;
+      }
+    }
+    if (best != invalid_index) return mesh.vt[best];
+    if (any != invalid_index) return mesh.vt[any];
+    return mesh.vt[owner[p]];
+  };
+  auto run = [&](const std::vector<index_t>& list, std::vector<index_t>& fail) {
+    for (const index_t p : list) {
+      const index_t t0 = start_of(p);
+      if (t0 == invalid_index) {
+        fail.push_back(p);
+        continue;
+      }
+      switch (mesh.insert(p, t0, stack)) {
+        case FlipMesh::Insert::ok: ++mesh.d.inserted; break;
+        case FlipMesh::Insert::duplicate: ++mesh.d.duplicates; break;
+        case FlipMesh::Insert::failed: fail.push_back(p); break;
+      }
+    }
+  };
+  run(order, failed);
+  for (int retry = 0; retry < 2 && !failed.empty(); ++retry) {
+    std::vector<index_t> again;
+    run(failed, again);
+    failed.swap(again);
+  }
+  mesh.d.locate_failures = failed.size();
+  mesh.d.walk_failures = mesh.walk_failures;
+  mesh.d.attach_refusals = mesh.attach_refusals;
+  mesh.d.clamped_locations = mesh.clamped;
+  mesh.d.vertex_hits = mesh.vertex_hits;
+  if (options.delaunay_passes) mesh.global_pass();
+
+  ReconstructedMesh out;
+  out.diagnostics = mesh.d;
+  out.mesh.vertices.resize(3 * n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int c = 0; c < 3; ++c) out.mesh.vertices[3 * i + c] = mesh.P[i][c];
+  out.mesh.triangles.reserve(3 * mesh.T.size());
+  for (const Triangle& t : mesh.T) out.mesh.triangles.insert(out.mesh.triangles.end(), t.begin(), t.end());
+  // Orientability: the site mesh was BFS-oriented and every operation keeps orientation, so seam
+  // edges exist only in its non-orientable components.
+  std::size_t seams = 0;
+  for (std::size_t t = 0; t < mesh.T.size(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      const index_t u = mesh.A[t][k];
+      if (u == invalid_index || u < t) continue;
+      const int ku = mesh.slot_of_edge(u, mesh.T[t][k], mesh.T[t][(k + 1) % 3]);
+      seams += ku >= 0 && mesh.T[u][ku] == mesh.T[t][k];
+    }
+  out.orientable = site_mesh.orientable && seams == 0;
+  // Boundary loops from the adjacency: each boundary vertex of a manifold has two boundary edges.
+  std::vector<std::array<index_t, 2>> bn(n, {invalid_index, invalid_index});
+  std::size_t pinched = 0;
+  for (std::size_t t = 0; t < mesh.T.size(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      if (mesh.A[t][k] != invalid_index) continue;
+      const index_t a = mesh.T[t][k], b = mesh.T[t][(k + 1) % 3];
+      for (const auto& [v, w] : {std::pair{a, b}, std::pair{b, a}}) {
+        if (bn[v][0] == invalid_index) bn[v][0] = w;
+        else if (bn[v][1] == invalid_index) bn[v][1] = w;
+        else ++pinched;
+      }
+    }
+  (void)pinched;
+  std::vector<std::uint8_t> on_loop(n, 0);
+  for (std::size_t s = 0; s < n; ++s) {
+    if (bn[s][0] == invalid_index || on_loop[s]) continue;
+    std::vector<index_t> loop{static_cast<index_t>(s)};
+    on_loop[s] = 1;
+    index_t prev = static_cast<index_t>(s);
+    index_t cur = std::min(bn[s][0], bn[s][1] == invalid_index ? bn[s][0] : bn[s][1]);
+    while (cur != invalid_index && cur != s && !on_loop[cur]) {
+      loop.push_back(cur);
+      on_loop[cur] = 1;
+      const index_t next = bn[cur][0] == prev ? bn[cur][1] : bn[cur][0];
+      prev = cur;
+      cur = next;
+    }
+    out.boundary_loops.push_back(std::move(loop));
+  }
+  std::vector<std::uint8_t> used(n, 0);
+  for (const Triangle& t : mesh.T)
+    for (const index_t v : t) used[v] = 1;
+  for (std::size_t i = 0; i < n; ++i) out.used_points += used[i];
+  return out;
+}
+
+}  // namespace lfsrecon

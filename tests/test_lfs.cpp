@@ -1,0 +1,372 @@
+// Tests of the φ stage (lfs/estimate_lfs.hpp): the paper's section-8 lattice experiment (hexagonal
+// lattice on a flat disk and wrapped on a cylinder), the square lattice (co-circular neighbours),
+// the boundary guard and its ablation, degenerate input, determinism across thread counts,
+// scale/translation invariance, and -- when the samplers are built -- blue-noise accuracy against
+// the ground-truth sampling radius r(s) and the near-boundary flag.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "lfsrecon/core/error.hpp"
+#include "lfsrecon/core/parallel.hpp"
+#include "lfsrecon/knn/knn.hpp"
+#include "lfsrecon/lfs/estimate_lfs.hpp"
+
+#if __has_include("lfsrecon/sample/surface_sample.hpp")
+#include "lfsrecon/sample/surface_sample.hpp"
+#define LFSRECON_HAVE_SAMPLERS 1
+#endif
+
+namespace {
+
+using namespace lfsrecon;
+
+constexpr double kPi = 3.14159265358979323846;
+
+KnnResult knn_of(const std::vector<double>& xyz, std::size_t k = 16) {
+  KnnOptions o;
+  o.k = k;
+  return all_knn(PointView(xyz.data(), xyz.size() / 3), o);
+}
+
+LfsResult lfs_of(const std::vector<double>& xyz, const LfsOptions& opt = {}, std::size_t k = 16) {
+  return estimate_lfs(PointView(xyz.data(), xyz.size() / 3), knn_of(xyz, k), opt);
+}
+
+struct Lattice {
+  std::vector<double> xyz;
+  std::vector<double> depth;  // distance to the boundary (disk) or to the nearer end (cylinder)
+};
+
+Lattice hex_disk(double h, double radius) {
+  Lattice l;
+  const int r = static_cast<int>(radius / h) + 2;
+  for (int j = -2 * r; j <= 2 * r; ++j)
+    for (int i = -2 * r; i <= 2 * r; ++i) {
+      const double x = h * (i + 0.5 * j), y = h * (std::sqrt(3.0) / 2 * j);
+      const double d = radius - std::hypot(x, y);
+      if (d < 0) continue;
+      l.xyz.insert(l.xyz.end(), {x, y, 0.0});
+      l.depth.push_back(d);
+    }
+  return l;
+}
+
+Lattice square_disk(double h, double radius) {
+  Lattice l;
+  const int r = static_cast<int>(radius / h) + 1;
+  for (int j = -r; j <= r; ++j)
+    for (int i = -r; i <= r; ++i) {
+      const double x = h * i, y = h * j, d = radius - std::hypot(x, y);
+      if (d < 0) continue;
+      l.xyz.insert(l.xyz.end(), {x, y, 0.0});
+      l.depth.push_back(d);
+    }
+  return l;
+}
+
+// Hexagonal lattice wrapped on a cylinder: m points per ring (circumference m h), rows h √3/2
+// apart, alternate rows turned by half a step.
+Lattice hex_cylinder(double h, int m, int rows) {
+  Lattice l;
+  const double a = m * h / (2 * kPi), dz = h * std::sqrt(3.0) / 2;
+  for (int row = 0; row < rows; ++row)
+    for (int i = 0; i < m; ++i) {
+      const double t = 2 * kPi * (i + 0.5 * (row % 2)) / m;
+      l.xyz.insert(l.xyz.end(), {a * std::cos(t), a * std::sin(t), row * dz});
+      l.depth.push_back(std::min(row, rows - 1 - row) * dz);
+    }
+  return l;
+}
+
+TEST(EstimateLfs, PaperSection8HexLatticeOnFlatDisk) {
+  const double h = 0.02;
+  const Lattice l = hex_disk(h, 1.0);
+  const LfsResult res = lfs_of(l.xyz);
+  ASSERT_EQ(res.diagnostics.invalid_clips, 0u);
+  std::size_t interior = 0, flagged_rim = 0, rim = 0;
+  for (std::size_t i = 0; i < l.depth.size(); ++i) {
+    if (l.depth[i] > 3 * h) {
+      ++interior;
+      EXPECT_NEAR(res.phi[i] / (h / std::sqrt(3.0)), 1.0, 0.01) << i;
+      EXPECT_EQ(res.is_boundary[i], 0) << i;
+      EXPECT_EQ(res.status[i], CellStatus::ok);
+      EXPECT_NEAR(std::fabs(res.normals[3 * i + 2]), 1.0f, 1e-6f);
+    }
+    if (l.depth[i] < 0.5 * h) {
+      ++rim;
+      flagged_rim += res.is_boundary[i];
+    }
+  }
+  EXPECT_GT(interior, 8000u);
+  EXPECT_EQ(flagged_rim, rim);  // the outermost ring fails Lemma 5 (gap >= 120°)
+}
+
+TEST(EstimateLfs, PaperSection8HexLatticeWrappedOnCylinder) {
+  const double h = 0.02;
+  const int m = 160, rows = 60;
+  const Lattice l = hex_cylinder(h, m, rows);
+  const LfsResult res = lfs_of(l.xyz);
+  ASSERT_EQ(res.diagnostics.invalid_clips, 0u);
+  std::size_t interior = 0;
+  double worst = 0;
+  for (std::size_t i = 0; i < l.depth.size(); ++i) {
+    if (l.depth[i] < 3 * h) continue;
+    ++interior;
+    const double q = res.phi[i] / (h / std::sqrt(3.0));
+    worst = std::max(worst, std::fabs(q - 1));
+    EXPECT_EQ(res.is_boundary[i], 0) << i;
+  }
+  EXPECT_GT(interior, 7000u);
+  EXPECT_LE(worst, 0.01);
+  // The two end rings are boundary samples.
+  for (int i = 0; i < m; ++i) {
+    EXPECT_EQ(res.is_boundary[i], 1);
+    EXPECT_EQ(res.is_boundary[l.depth.size() - 1 - i], 1);
+  }
+}
+
+TEST(EstimateLfs, SquareLatticeCoCircularNeighbours) {
+  const double h = 0.03125;  // power of two: the four co-circular neighbours are exact
+  const Lattice l = square_disk(h, 1.0);
+  const LfsResult res = lfs_of(l.xyz);
+  ASSERT_EQ(res.diagnostics.invalid_clips, 0u);
+  for (std::size_t i = 0; i < l.depth.size(); ++i) {
+    if (l.depth[i] <= 3 * h) continue;
+    EXPECT_NEAR(res.phi[i], h / std::sqrt(2.0), 1e-15) << i;
+    EXPECT_EQ(res.is_boundary[i], 0);
+  }
+}
+
+// Boundary guard: with H_s, φ at the rim of the lattice disk stays near the interior value;
+// without it (ablation), the rim cells run to the start square (4 x the 16th-neighbour distance).
+TEST(EstimateLfs, BoundaryGuardAndAblation) {
+  const double h = 0.02, r = h / std::sqrt(3.0);
+  const Lattice l = hex_disk(h, 1.0);
+  LfsOptions off;
+  off.boundary_guard = false;
+  const LfsResult on = lfs_of(l.xyz), ablated = lfs_of(l.xyz, off);
+  std::vector<double> q_on, q_off;
+  for (std::size_t i = 0; i < l.depth.size(); ++i) {
+    if (l.depth[i] >= 0.5 * h) {
+      if (l.depth[i] > 3 * h) {
+        EXPECT_EQ(on.phi[i], ablated.phi[i]);  // interior untouched by the guard
+      }
+      continue;
+    }
+    q_on.push_back(on.phi[i] / r);
+    q_off.push_back(ablated.phi[i] / r);
+  }
+  std::sort(q_on.begin(), q_on.end());
+  std::sort(q_off.begin(), q_off.end());
+  ASSERT_FALSE(q_on.empty());
+  // Measured: guard on, median ~1.0 and max < 1.3; guard off, median ~18 (start square).
+  EXPECT_LE(q_on.back(), 1.3);
+  EXPECT_GE(q_on.front(), 0.5);
+  EXPECT_GE(q_off[q_off.size() / 2], 10.0);
+  EXPECT_GT(ablated.diagnostics.unbounded_after_hs, 0u);
+  EXPECT_EQ(on.diagnostics.unbounded_after_hs, 0u);
+}
+
+TEST(EstimateLfs, BisectorModeAlsoBoundsTheRim) {
+  const double h = 0.02, r = h / std::sqrt(3.0);
+  const Lattice l = hex_disk(h, 0.6);
+  LfsOptions o;
+  o.hs_mode = HsMode::bisector_line;
+  const LfsResult res = lfs_of(l.xyz, o);
+  for (std::size_t i = 0; i < l.depth.size(); ++i)
+    if (l.depth[i] < 0.5 * h) {
+      EXPECT_LE(res.phi[i] / r, 1.5);
+      EXPECT_EQ(res.status[i], CellStatus::cut_by_hs);
+    }
+}
+
+TEST(EstimateLfs, DegenerateNeighbourhoods) {
+  // Collinear points: the PCA plane is undefined.
+  std::vector<double> line;
+  for (int i = 0; i < 40; ++i) line.insert(line.end(), {0.1 * i, 0.2 * i, -0.05 * i});
+  const LfsResult a = lfs_of(line);
+  for (std::size_t i = 0; i < 40; ++i) {
+    EXPECT_EQ(a.status[i], CellStatus::degenerate);
+    EXPECT_TRUE(std::isnan(a.phi[i]));
+  }
+  EXPECT_EQ(a.diagnostics.degenerate, 40u);
+  // A point with only two distinct neighbours (all others coincide with it).
+  std::vector<double> dup = {0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0};
+  const LfsResult b = lfs_of(dup, {}, 4);
+  EXPECT_EQ(b.status[0], CellStatus::degenerate);
+  EXPECT_TRUE(std::isnan(b.phi[0]));
+}
+
+TEST(EstimateLfs, RejectsBadArguments) {
+  const Lattice l = hex_disk(0.1, 1.0);
+  const KnnResult knn = knn_of(l.xyz);
+  const PointView v(l.xyz.data(), l.xyz.size() / 3);
+  LfsOptions o;
+  o.k = 17;
+  EXPECT_THROW(estimate_lfs(v, knn, o), Error);
+  o = {};
+  o.max_gap_degrees = 0;
+  EXPECT_THROW(estimate_lfs(v, knn, o), Error);
+  const PointView shorter(l.xyz.data(), l.xyz.size() / 3 - 1);
+  EXPECT_THROW(estimate_lfs(shorter, knn, {}), Error);
+}
+
+// A jittered hexagonal lattice on a paraboloid cap with a boundary: exercises curved planes,
+// uncertified cells and H_s.
+std::vector<double> jittered_cap(double h, double radius, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-0.3 * h, 0.3 * h);
+  const Lattice l = hex_disk(h, radius);
+  std::vector<double> xyz = l.xyz;
+  for (std::size_t i = 0; i < xyz.size(); i += 3) {
+    xyz[i] += u(rng);
+    xyz[i + 1] += u(rng);
+    xyz[i + 2] = 0.4 * (xyz[i] * xyz[i] - 0.5 * xyz[i + 1] * xyz[i + 1]);
+  }
+  return xyz;
+}
+
+TEST(EstimateLfs, BitIdenticalForAnyThreadCount) {
+  const std::vector<double> xyz = jittered_cap(0.02, 1.0, 5);
+  const PointView v(xyz.data(), xyz.size() / 3);
+  const KnnResult knn = knn_of(xyz);
+  LfsOptions o;
+  o.grain = 64;  // many tasks, so scheduling really varies
+  const LfsResult ref = run_with_threads(1, [&] { return estimate_lfs(v, knn, o); });
+  EXPECT_GT(ref.diagnostics.cut_by_hs, 0u);
+  for (int threads : {2, 8}) {
+    const LfsResult r = run_with_threads(threads, [&] { return estimate_lfs(v, knn, o); });
+    ASSERT_EQ(std::memcmp(ref.phi.data(), r.phi.data(), ref.phi.size() * sizeof(double)), 0) << threads;
+    ASSERT_EQ(std::memcmp(ref.normals.data(), r.normals.data(), ref.normals.size() * sizeof(float)), 0);
+    ASSERT_EQ(ref.is_boundary, r.is_boundary);
+    ASSERT_EQ(ref.status, r.status);
+    EXPECT_EQ(ref.diagnostics.neighbours_processed, r.diagnostics.neighbours_processed);
+  }
+}
+
+// φ is covariant under scaling and invariant under translation: all geometry is computed from
+// offsets relative to s, so only input rounding differs.
+TEST(EstimateLfs, ScaleAndTranslationInvariance) {
+  const std::vector<double> xyz = jittered_cap(0.02, 1.0, 7);
+  const LfsResult ref = lfs_of(xyz);
+  struct Case {
+    double scale, shift, tol;
+  };
+  // Translation by 1e6 rounds the input at ulp(1e6) = 1.2e-10, i.e. 1e-8 of the spacing.
+  for (const Case c : {Case{1e-3, 0, 1e-6}, Case{1e3, 0, 1e-6}, Case{1, 1e6, 1e-6}}) {
+    std::vector<double> t(xyz.size());
+    for (std::size_t i = 0; i < xyz.size(); ++i) t[i] = xyz[i] * c.scale + c.shift;
+    const LfsResult r = lfs_of(t);
+    double worst = 0;
+    std::size_t flag_diff = 0;
+    for (std::size_t i = 0; i < ref.phi.size(); ++i) {
+      worst = std::max(worst, std::fabs(r.phi[i] / (ref.phi[i] * c.scale) - 1));
+      flag_diff += r.is_boundary[i] != ref.is_boundary[i];
+    }
+    EXPECT_LE(worst, c.tol) << "scale " << c.scale << " shift " << c.shift;
+    EXPECT_EQ(flag_diff, 0u) << "scale " << c.scale << " shift " << c.shift;
+  }
+}
+
+#ifdef LFSRECON_HAVE_SAMPLERS
+
+struct Quantiles {
+  double min = 0, median = 0, p99 = 0, max = 0;
+  std::size_t n = 0;
+};
+Quantiles quantiles(std::vector<double> v) {
+  Quantiles q;
+  q.n = v.size();
+  if (v.empty()) return q;
+  std::sort(v.begin(), v.end());
+  q.min = v.front();
+  q.median = v[v.size() / 2];
+  q.p99 = v[std::min(v.size() - 1, static_cast<std::size_t>(0.99 * static_cast<double>(v.size())))];
+  q.max = v.back();
+  return q;
+}
+
+struct Accuracy {
+  Quantiles interior, near;
+  double precision = 1, recall = 1;
+  double rim_median_ablated = 0, rim_median_guarded = 0;
+};
+
+Accuracy accuracy(Shape shape, std::size_t n) {
+  ShapeParams sp;
+  sp.shape = shape;
+  SampleOptions so;
+  so.n = n;
+  so.sampling = Sampling::blue;
+  so.seed = 11;
+  const SurfaceSample s = sample_surface(sp, so);
+  const PointView v = s.cloud.view();
+  KnnOptions ko;
+  ko.k = 16;
+  const KnnResult knn = all_knn(v, ko);
+  const LfsResult res = estimate_lfs(v, knn, {});
+  LfsOptions off;
+  off.boundary_guard = false;
+  const LfsResult abl = estimate_lfs(v, knn, off);
+  std::vector<double> in, nb, rim_on, rim_off;
+  std::size_t tp = 0, fp = 0, fn = 0;
+  for (std::size_t i = 0; i < s.cloud.size(); ++i) {
+    const double q = res.phi[i] / s.sampling_radius[i];
+    (s.near_boundary[i] ? nb : in).push_back(q);
+    tp += res.is_boundary[i] && s.near_boundary[i];
+    fp += res.is_boundary[i] && !s.near_boundary[i];
+    fn += !res.is_boundary[i] && s.near_boundary[i];
+    if (s.near_boundary[i] && res.status[i] == CellStatus::cut_by_hs) {
+      rim_on.push_back(q);
+      rim_off.push_back(abl.phi[i] / s.sampling_radius[i]);
+    }
+  }
+  Accuracy a;
+  a.interior = quantiles(in);
+  a.near = quantiles(nb);
+  if (tp + fp) a.precision = static_cast<double>(tp) / static_cast<double>(tp + fp);
+  if (tp + fn) a.recall = static_cast<double>(tp) / static_cast<double>(tp + fn);
+  a.rim_median_guarded = quantiles(rim_on).median;
+  a.rim_median_ablated = quantiles(rim_off).median;
+  return a;
+}
+
+class ClosedSurfaces : public ::testing::TestWithParam<Shape> {};
+TEST_P(ClosedSurfaces, PhiTracksTheSamplingRadius) {
+  const Accuracy a = accuracy(GetParam(), 10000);
+  RecordProperty("median", std::to_string(a.interior.median));
+  RecordProperty("p99", std::to_string(a.interior.p99));
+  EXPECT_GE(a.interior.median, 0.95);
+  EXPECT_LE(a.interior.median, 1.05);
+  EXPECT_LE(a.interior.p99, 1.3);
+  EXPECT_GE(a.interior.min, 0.7);
+}
+INSTANTIATE_TEST_SUITE_P(BlueNoise, ClosedSurfaces, ::testing::Values(Shape::sphere, Shape::torus, Shape::ellipsoid));
+
+class BoundarySurfaces : public ::testing::TestWithParam<Shape> {};
+TEST_P(BoundarySurfaces, PhiTracksTheSamplingRadiusAndFlagsTheBoundary) {
+  const Accuracy a = accuracy(GetParam(), 10000);
+  EXPECT_GE(a.interior.median, 0.95);
+  EXPECT_LE(a.interior.median, 1.05);
+  EXPECT_LE(a.interior.p99, 1.3);
+  EXPECT_GE(a.interior.min, 0.7);
+  EXPECT_GE(a.near.median, 0.85);
+  EXPECT_LE(a.near.median, 1.15);
+  EXPECT_LE(a.near.p99, 1.3);
+  EXPECT_GE(a.near.min, 0.5);
+  EXPECT_GE(a.precision, 0.95);
+  EXPECT_GE(a.recall, 0.95);
+  // Ablation: without H_s the cut cells run out to the start square.
+  EXPECT_GE(a.rim_median_ablated, 3.0 * a.rim_median_guarded);
+}
+INSTANTIATE_TEST_SUITE_P(BlueNoise, BoundarySurfaces,
+                         ::testing::Values(Shape::disk, Shape::annulus, Shape::hemisphere, Shape::cylinder, Shape::moebius));
+
+#endif  // LFSRECON_HAVE_SAMPLERS
+
+}  // namespace

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Set-up, build and the whole test suite (Release). Usage: tools/run_tests.sh [BUILD_DIR]
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${1:-$root/build}"
+bash "$root/tools/build.sh" "$build" -DLFSRECON_BUILD_TESTS=ON -DLFSRECON_BUILD_TOOLS=ON
+ctest --test-dir "$build" --output-on-failure -j "$(nproc)"
