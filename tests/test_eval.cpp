@@ -25,6 +25,8 @@
 #include "lfsrecon/eval/mesh_error.hpp"
 #include "lfsrecon/eval/mesh_topology.hpp"
 #include "lfsrecon/io/point_cloud_io.hpp"
+#include "lfsrecon/sample/surface.hpp"
+#include "lfsrecon/sample/surface_mesh.hpp"
 
 namespace {
 
@@ -669,6 +671,104 @@ TEST(ToJson, ExactKeysNullsAndValues) {
   EXPECT_TRUE(j["mesh_to_surface"]["max"].is_null());
   EXPECT_EQ(j["mesh_to_surface"]["p99"].get<double>(), 1.0 / 3.0);
   EXPECT_TRUE(j["mesh_to_surface"]["mean"].is_null());
+}
+
+// ------------------------------------------------------------------------------------------------
+// Against the analytic shapes of lfsrecon/sample
+
+lfsrecon::ShapeParams shape_of(lfsrecon::Shape s) {
+  lfsrecon::ShapeParams p;
+  p.shape = s;
+  return lfsrecon::normalized(p);
+}
+
+TEST(EvaluateAnalytic, IcosphereAgainstAnalyticSphereConverges) {
+  double last_ms = std::numeric_limits<double>::infinity(), last_sm = last_ms;
+  for (int level : {2, 3, 4}) {
+    const TriangleMesh m = icosphere(level);
+    lfsrecon::EvalOptions o;
+    o.shape = shape_of(lfsrecon::Shape::sphere);
+    o.points = lfsrecon::PointView(m.vertices.data(), m.vertex_count());
+    const auto e = lfsrecon::evaluate_mesh(m, o);
+    ASSERT_TRUE(e.mesh_to_surface && e.surface_to_mesh);
+    // Chords of length ~spacing sag by ~spacing^2 / 8 below the unit sphere: well under one spacing,
+    // and the absolute error shrinks about fourfold per refinement.
+    EXPECT_LT(e.mesh_to_surface->max, 0.2) << level;
+    EXPECT_LT(e.surface_to_mesh->max, 0.2) << level;
+    const double ms = e.mesh_to_surface->max * e.spacing, sm = e.surface_to_mesh->max * e.spacing;
+    EXPECT_LT(ms, 0.5 * last_ms) << level;
+    EXPECT_LT(sm, 0.5 * last_sm) << level;
+    last_ms = ms;
+    last_sm = sm;
+    EXPECT_DOUBLE_EQ(*e.points_used, 1.0);
+  }
+}
+
+TEST(EvaluateAnalytic, HoleAndBridgeAgainstAnalyticSphere) {
+  const TriangleMesh full = icosphere(4);
+  TriangleMesh holed = full;
+  holed.triangles.clear();
+  for (std::size_t f = 0; f < full.triangle_count(); ++f) {
+    const Vector3d c = (vert(full, full.triangles[3 * f]) + vert(full, full.triangles[3 * f + 1]) + vert(full, full.triangles[3 * f + 2])) / 3;
+    if (c.z() < 0.9) holed.triangles.insert(holed.triangles.end(), full.triangles.begin() + 3 * f, full.triangles.begin() + 3 * f + 3);
+  }
+  TriangleMesh bridged = full;
+  add_face(bridged, 0, 3, 5);
+  lfsrecon::EvalOptions o;
+  o.shape = shape_of(lfsrecon::Shape::sphere);
+  o.points = lfsrecon::PointView(full.vertices.data(), full.vertex_count());
+  const auto eh = lfsrecon::evaluate_mesh(holed, o);
+  const auto eb = lfsrecon::evaluate_mesh(bridged, o);
+  EXPECT_GT(eh.surface_to_mesh->max, 3.0);
+  EXPECT_LT(eh.mesh_to_surface->max, 0.2);
+  EXPECT_GT(eb.mesh_to_surface->max, 5.0);
+  EXPECT_LT(eb.surface_to_mesh->max, 0.2);
+}
+
+TEST(EvaluateAnalytic, TriangulatedShapesHaveTheirFacts) {
+  using lfsrecon::Shape;
+  for (Shape s : {Shape::sphere, Shape::torus, Shape::ellipsoid, Shape::disk, Shape::annulus, Shape::hemisphere,
+                  Shape::cylinder, Shape::moebius, Shape::saddle}) {
+    const lfsrecon::ShapeParams p = shape_of(s);
+    const TriangleMesh m = lfsrecon::triangulate_surface(p, 32);
+    const lfsrecon::SurfaceFacts facts = lfsrecon::surface_facts(p);
+    const MeshTopology t = lfsrecon::mesh_topology(m);
+    const std::string name(lfsrecon::shape_name(s));
+    EXPECT_EQ(t.euler_characteristic, facts.euler_characteristic) << name;
+    EXPECT_EQ(t.boundary_loops, static_cast<std::size_t>(facts.boundary_loops)) << name;
+    EXPECT_EQ(t.components, static_cast<std::size_t>(facts.components)) << name;
+    EXPECT_EQ(t.orientable, facts.orientable) << name;
+    EXPECT_EQ(t.non_manifold_edges, 0u) << name;
+    EXPECT_EQ(t.non_manifold_vertices, 0u) << name;
+    EXPECT_EQ(t.open_boundary_chains, 0u) << name;
+    EXPECT_EQ(t.isolated_vertices, 0u) << name;
+    EXPECT_NEAR(lfsrecon::mesh_area(m), facts.area, 0.05 * facts.area) << name;
+    // The grid mesh is close to its shape in both directions (a fraction of its own spacing).
+    lfsrecon::EvalOptions o;
+    o.shape = p;
+    o.points = lfsrecon::PointView(m.vertices.data(), m.vertex_count());
+    o.min_surface_samples = 5000;
+    o.max_surface_samples = 20000;
+    const auto e = lfsrecon::evaluate_mesh(m, o);
+    EXPECT_LT(e.mesh_to_surface->max, 0.5) << name;
+    EXPECT_LT(e.surface_to_mesh->max, 0.5) << name;
+    EXPECT_DOUBLE_EQ(*e.points_used, 1.0) << name;
+  }
+}
+
+TEST(EvaluateAnalytic, DeterministicAcrossThreadCounts) {
+  const TriangleMesh m = torus_grid(48, 16);
+  lfsrecon::EvalOptions o;
+  o.shape = shape_of(lfsrecon::Shape::torus);
+  o.points = lfsrecon::PointView(m.vertices.data(), m.vertex_count());
+  const std::string j1 = lfsrecon::run_with_threads(1, [&] { return lfsrecon::to_json(lfsrecon::evaluate_mesh(m, o)); });
+  const std::string j2 = lfsrecon::run_with_threads(2, [&] { return lfsrecon::to_json(lfsrecon::evaluate_mesh(m, o)); });
+  const std::string j8 = lfsrecon::run_with_threads(8, [&] { return lfsrecon::to_json(lfsrecon::evaluate_mesh(m, o)); });
+  EXPECT_EQ(j1, j2);
+  EXPECT_EQ(j1, j8);
+  const auto parsed = nlohmann::json::parse(j1);
+  EXPECT_EQ(parsed["euler_characteristic"].get<int>(), 0);
+  EXPECT_LT(parsed["mesh_to_surface"]["max"].get<double>(), 0.5);
 }
 
 // ------------------------------------------------------------------------------------------------

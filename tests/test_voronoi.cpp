@@ -204,6 +204,19 @@ TEST(GraphVoronoi, TieRule) {
   EXPECT_EQ(graph_voronoi_sequential(g, sites, PointView(near_b.data(), 3)).owner[1], 2U);
 }
 
+TEST(GraphVoronoi, FloatPointsMatchWidenedDoubles) {
+  const std::size_t n = 3000;
+  const auto xyz = sample(n, 12, true);
+  const std::vector<float> xyz_f(xyz.begin(), xyz.end());
+  const std::vector<double> widened(xyz_f.begin(), xyz_f.end());
+  const CsrGraph g = geometric_graph(widened, true);
+  const auto sites = hop_stable_subsample(g, {2, 0, {}}).sites;
+  const auto a = graph_voronoi(g, sites, PointView(xyz_f.data(), n));
+  const auto b = graph_voronoi_sequential(g, sites, PointView(widened.data(), n));
+  expect_same(a, b);
+  expect_valid_diagram(g, sites, widened, {}, a, 2);
+}
+
 TEST(GraphVoronoi, NoSites) {
   const CsrGraph g = make_undirected_csr(4, std::vector<std::pair<index_t, index_t>>{{0, 1}, {2, 3}});
   const auto vd = graph_voronoi(g, {}, PointView());

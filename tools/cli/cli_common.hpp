@@ -78,5 +78,6 @@ Subcommand register_knn(CLI::App& app);
 Subcommand register_sample(CLI::App& app);
 Subcommand register_lfs(CLI::App& app);
 Subcommand register_eval(CLI::App& app);
+Subcommand register_reconstruct(CLI::App& app);
 
 }  // namespace lfsrecon::cli

@@ -11,7 +11,8 @@ int main(int argc, char** argv) {
   CLI::App app{"lfsrecon: surface reconstruction from points, boundary-aware local feature size"};
   app.set_version_flag("--version", std::string(lfsrecon::version()));
   app.require_subcommand(1);
-  const Subcommand subcommands[] = {register_info(app), register_knn(app)};
+  const Subcommand subcommands[] = {register_reconstruct(app), register_sample(app), register_lfs(app),
+                                    register_knn(app), register_eval(app), register_info(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

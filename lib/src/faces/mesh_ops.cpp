@@ -137,7 +137,9 @@ OrientationReport orient_triangles(std::span<Triangle> triangles) {
         const int du = dir(u, a, b);
         if (!seen[u]) {
           if (du > 0) {
+            // (u0,u1,u2) -> (u0,u2,u1): edge slots 0 and 2 trade places, slot 1 stays.
             std::swap(triangles[u][1], triangles[u][2]);
+            std::swap(nb[u][0], nb[u][2]);
             ++rep.flipped;
           }
           seen[u] = 1;

@@ -113,6 +113,8 @@ bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>&
   return true;
 }
 
+// Triangle key for the "already exists" test of fills. Exact for site ids < 2^21; beyond that two
+// triangles may share a key, which can only make a fill be refused, never create a duplicate.
 inline std::uint64_t tkey(Triangle t) {
   std::sort(t.begin(), t.end());
   return (static_cast<std::uint64_t>(t[0]) << 42) ^ (static_cast<std::uint64_t>(t[1]) << 21) ^ t[2];

@@ -15,6 +15,7 @@
 #include <cstring>
 #include <limits>
 #include <optional>
+#include <unordered_set>
 
 #include "io_detail.hpp"
 
@@ -83,6 +84,8 @@ Header parse_header(std::string_view bytes, const std::string& name) {
   if (!lines.next(line) || line != "ply")
     fail(ErrorCode::parse, name + ": line 1: expected 'ply' (not a PLY file), found " + found_text(line, false));
   bool have_format = false, ended = false;
+  std::unordered_set<std::string> names;  // property names of the current element
+  std::size_t names_of = 0;               // which element `names` belongs to (1-based count)
   while (lines.next(line)) {
     Tokens tok{line};
     std::string_view kw;
@@ -144,9 +147,13 @@ Header parse_header(std::string_view bytes, const std::string& name) {
         e.fixed_size += type_size(*t);
       }
       p.name = std::string(pname);
-      for (const Property& q : e.props)
-        if (q.name == p.name)
-          fail(ErrorCode::parse, where() + "duplicate property '" + shown(p.name) + "' in element '" + shown(e.name) + "'");
+      // A set, not a scan: a hostile header with millions of properties must stay linear.
+      if (h.elements.size() != names_of) {
+        names.clear();
+        names_of = h.elements.size();
+      }
+      if (!names.insert(p.name).second)
+        fail(ErrorCode::parse, where() + "duplicate property '" + shown(p.name) + "' in element '" + shown(e.name) + "'");
       e.props.push_back(std::move(p));
       continue;
     }
@@ -566,13 +573,14 @@ struct AsciiBody {
 
 /// Ascii size sanity: every scalar needs at least 2 bytes ("0 "), so a count beyond that is a lie.
 void check_ascii_size(const Header& h, std::size_t body_bytes, const std::string& name) {
+  const std::string first_line = std::to_string(h.lines + 1);
   std::uint64_t need = 0;
   for (const Element& e : h.elements) {
     std::uint64_t per = 0, total = 0;
     per = e.props.size();  // a list needs at least its count token
     if (__builtin_mul_overflow(e.count, per, &total) || __builtin_add_overflow(need, total, &need) ||
         need > body_bytes / 2 + 1)
-      fail(ErrorCode::parse, name + ": file truncated: the header announces " + std::to_string(e.count) + " '" + shown(e.name) +
+      fail(ErrorCode::parse, name + ": line " + first_line + ": file truncated: the header announces " + std::to_string(e.count) + " '" + shown(e.name) +
                                  "' elements, more than the " + std::to_string(body_bytes) + " bytes of data can hold");
   }
 }

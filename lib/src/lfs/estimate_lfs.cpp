@@ -21,11 +21,24 @@
 // (nearly) through s, which is what the line-through-s construction does there. A cut at the
 // chord removes at most the region no sample certifies, so φ near the boundary tracks the local
 // spacing instead of the start square.
+//
+// Lemma 5's test set: all k neighbours (the paper's "within lfs/2": by Theorem 6 the k <= k_{1/2,ε}
+// nearest neighbours all are). A smaller set can only widen gaps: with pipeline.md's 2·R_unclipped
+// (about the first ring) blue-noise interior samples with 5 Delaunay neighbours (gaps of 72°) fail,
+// while with all 16 about 1-2% of interior samples still show a gap just above 60°; their chords lie
+// beyond the cell, so H_s leaves them unchanged.
+//
+// The boundary flag: failing Lemma 5 marks samples up to about two spacings from the boundary
+// (the empty region beyond the sample front is seen from that far), far wider than "near the
+// boundary". A sample is therefore flagged when its cell is unbounded, or when it fails Lemma 5 and
+// the nearest failing chord (its distance to the sample front) is within boundary_band times the
+// local spacing (mean nearest-neighbour distance of s and its neighbours).
 #include "lfsrecon/lfs/estimate_lfs.hpp"
 
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
 
@@ -41,6 +54,8 @@ namespace {
 using detail::HalfPlane;
 
 constexpr double kPi = 3.14159265358979323846;
+/// Pseudo-angle sectors of the fast Lemma-5 test (12 per quadrant, at most 7.6° wide).
+constexpr int kSectors = 48;
 
 // Per-point diagnostic bits, reduced after the parallel loop.
 enum : std::uint8_t {
@@ -63,7 +78,15 @@ struct Params {
   std::size_t min_test;
   bool early_exit;
   double band;
+  int sector_reach[kSectors];  // largest d with extent(sectors i..i+d) < threshold (fast test)
 };
+
+// Polar angle in degrees of pseudo-angle pa (continuous, pa in [0, 8)): the diamond map sends
+// quadrant q, fraction f to 90 q + atan(f / (1 - f)).
+double pseudo_to_degrees(double pa) {
+  const double q = std::floor(pa), f = pa - q;
+  return 90.0 * q + std::atan2(f, 1.0 - f) * 180.0 / kPi;
+}
 
 // Pseudo-angle in [0, 4): monotone in the polar angle, no trigonometry (sorting only).
 inline double pseudo_angle(double x, double y) noexcept {
@@ -83,12 +106,23 @@ struct PointResult {
 
 class PointWorker {
  public:
-  PointWorker(const PointView& points, const KnnResult& knn, const Params& p) : points_(points), knn_(knn), p_(p) {}
+  PointWorker(const PointView& points, const KnnResult& knn, const Params& p)
+      : points_(points), knn_(knn), p_(p), base_(static_cast<const unsigned char*>(points.data())),
+        stride_(points.stride_bytes()), f64_(points.scalar_type() == ScalarType::f64) {}
+
+  /// Hides the latency of the scattered neighbour reads of a later point.
+  void prefetch(std::size_t i) const noexcept {
+    const index_t* nb = knn_.indices.data() + i * knn_.k;
+    for (std::size_t j = 0; j < p_.k; ++j)
+      if (nb[j] != invalid_index) __builtin_prefetch(base_ + static_cast<std::size_t>(nb[j]) * stride_);
+  }
 
   PointResult run(std::size_t i) noexcept {
     PointResult r{std::numeric_limits<double>::quiet_NaN(), {0, 0, 0}, 0, CellStatus::degenerate, 0, 0,
                   std::numeric_limits<double>::quiet_NaN()};
-    const double sx = points_.coord(i, 0), sy = points_.coord(i, 1), sz = points_.coord(i, 2);
+    double sp[3];
+    load(i, sp);
+    const double sx = sp[0], sy = sp[1], sz = sp[2];
     const index_t* nb = knn_.indices.data() + i * knn_.k;
     int m = 0, distinct = 0;
     for (std::size_t j = 0; j < p_.k; ++j) {
@@ -96,7 +130,9 @@ class PointWorker {
       if (idx == invalid_index) break;
       // Offsets relative to s, squared length exactly as the kNN contract computes it: the
       // cell depends only on differences, which makes it translation- and scale-covariant.
-      const double dx = points_.coord(idx, 0) - sx, dy = points_.coord(idx, 1) - sy, dz = points_.coord(idx, 2) - sz;
+      double pq[3];
+      load(idx, pq);
+      const double dx = pq[0] - sx, dy = pq[1] - sy, dz = pq[2] - sz;
       q_[m][0] = dx;
       q_[m][1] = dy;
       q_[m][2] = dz;
@@ -110,14 +146,31 @@ class PointWorker {
     // PCA about the centroid of s and its neighbours (in offsets, so no cancellation at large
     // translations). The closed form is accurate for the eigenvector of the most distinct
     // eigenvalue; when the two smallest nearly coincide the normal is not the distinct one.
-    Eigen::Vector3d c(0, 0, 0);
-    for (int j = 0; j < m; ++j) c += Eigen::Vector3d(q_[j][0], q_[j][1], q_[j][2]);
-    c /= static_cast<double>(m + 1);
-    Eigen::Matrix3d cov = c * c.transpose();  // s itself at the origin
+    // Scalar accumulation of the 6 distinct entries (Eigen's outer-product temporaries cost a
+    // store-forwarding stall per neighbour).
+    double cx = 0, cy = 0, cz = 0;
     for (int j = 0; j < m; ++j) {
-      const Eigen::Vector3d d = Eigen::Vector3d(q_[j][0], q_[j][1], q_[j][2]) - c;
-      cov += d * d.transpose();
+      cx += q_[j][0];
+      cy += q_[j][1];
+      cz += q_[j][2];
     }
+    const double inv = 1.0 / static_cast<double>(m + 1);
+    cx *= inv;
+    cy *= inv;
+    cz *= inv;
+    // s itself sits at the origin: its centred offset is -c.
+    double xx = cx * cx, xy = cx * cy, xz = cx * cz, yy = cy * cy, yz = cy * cz, zz = cz * cz;
+    for (int j = 0; j < m; ++j) {
+      const double dx = q_[j][0] - cx, dy = q_[j][1] - cy, dz = q_[j][2] - cz;
+      xx += dx * dx;
+      xy += dx * dy;
+      xz += dx * dz;
+      yy += dy * dy;
+      yz += dy * dz;
+      zz += dz * dz;
+    }
+    Eigen::Matrix3d cov;
+    cov << xx, xy, xz, xy, yy, yz, xz, yz, zz;
     solver_.computeDirect(cov);
     Eigen::Vector3d ev = solver_.eigenvalues();
     if (!(ev(1) - ev(0) >= 1e-3 * ev(2))) {
@@ -168,6 +221,14 @@ class PointWorker {
       angle_[j] = pseudo_angle(planes_[j].ax, planes_[j].ay);
       ++nt;
     }
+    if (nt >= 2 && sectors_pass(nt)) {
+      r.front = std::numeric_limits<double>::infinity();
+      r.boundary = static_cast<std::uint8_t>(unbounded);
+      if (unbounded) r.bits |= kUnboundedAfterHs;
+      r.phi = std::sqrt(cell_.max_radius2());
+      r.status = CellStatus::ok;
+      return r;
+    }
     for (int a = 1; a < nt; ++a) {  // insertion sort by pseudo-angle, index as tie-break
       const int x = order_[a];
       int b = a - 1;
@@ -180,13 +241,16 @@ class PointWorker {
     int gaps = 0;  // failing gaps, as (first, second) positions in order_
     if (nt < 2) {  // one direction: the gap is the full turn
       gap_from_[0] = gap_to_[0] = nt == 1 ? order_[0] : 0;
+      gap_reflex_[0] = true;
       gaps = nt;
     } else {
       for (int a = 0; a < nt; ++a) {
         const int g = order_[a], h = order_[(a + 1) % nt];
-        if (gap_too_wide(g, h, a == nt - 1)) {
+        bool reflex = false;
+        if (gap_too_wide(g, h, a == nt - 1, reflex)) {
           gap_from_[gaps] = g;
           gap_to_[gaps] = h;
+          gap_reflex_[gaps] = reflex;
           ++gaps;
         }
       }
@@ -197,15 +261,14 @@ class PointWorker {
     // reflex, i.e. s itself is on the front).
     double front = failed ? (gaps > 0 ? std::numeric_limits<double>::infinity() : 0.0)
                           : std::numeric_limits<double>::infinity();
-    for (int t = 0; t < gaps; ++t) front = std::min(front, chord_distance(gap_from_[t], gap_to_[t]));
+    for (int t = 0; t < gaps; ++t) front = std::min(front, chord_distance(t));
     r.front = front;
-    const double band = p_.band * std::sqrt(nearest_d2());
-    r.boundary = static_cast<std::uint8_t>(unbounded || (failed && front <= band));
+    r.boundary = static_cast<std::uint8_t>(unbounded || (failed && front <= p_.band * local_spacing(i)));
 
     bool cut = false;
-    if (p_.guard && r.boundary && gaps > 0) {
+    if (p_.guard && failed && gaps > 0) {
       if (p_.mode == HsMode::gap_chord) {
-        for (int t = 0; t < gaps; ++t) cut |= apply_chord(gap_from_[t], gap_to_[t], r);
+        for (int t = 0; t < gaps; ++t) cut |= apply_chord(t, r);
       } else {
         cut |= apply_bisector(gaps, r);
       }
@@ -219,29 +282,52 @@ class PointWorker {
   }
 
  private:
-  // Angle from direction g to the next direction h (CCW) exceeds the threshold?
-  bool gap_too_wide(int g, int h, bool wrap) const noexcept {
-    const HalfPlane& a = planes_[g];
-    const HalfPlane& b = planes_[h];
-    if (wrap && angle_[g] == angle_[h] && g != h) {
-      // Same pseudo-angle at both ends of the cyclic order: all directions coincide up to
-      // rounding of the pseudo-angle, or this wrap pair spans the full turn.
-      // The full turn is the only reading consistent with the sorted order being one direction.
-      return true;
+  // Fast sufficient test for Lemma 5 without sorting: mark the pseudo-angle sectors hit by the test
+  // directions; if from every hit sector the next hit sector lies within reach (the angular extent
+  // from the start of the one to the end of the other is below the threshold), no gap between
+  // consecutive directions can exceed it. Failing this, the exact sorted test decides.
+  bool sectors_pass(int nt) const noexcept {
+    std::uint64_t mask = 0;
+    for (int a = 0; a < nt; ++a) {
+      const int b = std::min(kSectors - 1, static_cast<int>(angle_[order_[a]] * (kSectors / 4)));
+      mask |= std::uint64_t{1} << b;
     }
-    const double cross = a.ax * b.ay - a.ay * b.ax;
-    const double dot = a.ax * b.ax + a.ay * b.ay;
-    if (cross < 0) return true;                // more than 180°
-    if (p_.reflex_threshold) return false;     // threshold >= 180°: only reflex gaps fail
-    if (cross == 0) return dot < 0;            // exactly 0° or 180°
-    const double len = std::sqrt((a.ax * a.ax + a.ay * a.ay) * (b.ax * b.ax + b.ay * b.ay));
-    return dot < p_.cos_threshold * len;
+    const std::uint64_t all = (std::uint64_t{1} << kSectors) - 1;
+    for (std::uint64_t rest = mask; rest != 0; rest &= rest - 1) {
+      const int i = __builtin_ctzll(rest);
+      const std::uint64_t rot = ((mask >> (i + 1)) | (mask << (kSectors - i - 1))) & all;
+      const int d = rot == 0 ? kSectors : __builtin_ctzll(rot) + 1;
+      if (d > p_.sector_reach[i]) return false;
+    }
+    return true;
   }
 
-  double chord_distance(int g, int h) const noexcept {
+  // Does the angle from direction g to the next direction h (CCW) exceed the threshold? Sets
+  // `reflex` when it is >= 180°. The diamond pseudo-angle maps opposite directions exactly 2
+  // apart, so the reflex decision comes from the sorted pseudo-angles themselves: a cross-product
+  // sign would contradict the sort for (nearly) identical directions, e.g. two lattice neighbours
+  // on one ray, whose cross product rounds to either sign.
+  bool gap_too_wide(int g, int h, bool wrap, bool& reflex) const noexcept {
+    const double dpa = angle_[h] - angle_[g] + (wrap ? 4.0 : 0.0);
+    reflex = dpa >= 2.0;
+    if (reflex) return true;
+    if (p_.reflex_threshold) return false;  // threshold >= 180°: only reflex gaps fail
+    const HalfPlane& a = planes_[g];
+    const HalfPlane& b = planes_[h];
+    // Angle in [0°, 180°), where the cosine is monotone: angle > θ <=> dot < cos θ |a||b|,
+    // compared in squares to avoid the square root (signs decide first).
+    const double dot = a.ax * b.ax + a.ay * b.ay;
+    const double c = p_.cos_threshold;
+    const double l2 = (a.ax * a.ax + a.ay * a.ay) * (b.ax * b.ax + b.ay * b.ay);
+    if (c >= 0) return dot < 0 || dot * dot < c * c * l2;
+    return dot < 0 && dot * dot > c * c * l2;
+  }
+
+  double chord_distance(int t) const noexcept {
+    const int g = gap_from_[t], h = gap_to_[t];
     const double g1x = planes_[g].ax, g1y = planes_[g].ay, g2x = planes_[h].ax, g2y = planes_[h].ay;
     const double c = g1x * g2y - g1y * g2x;
-    if (g == h || !(c > 0)) return 0.0;
+    if (gap_reflex_[t] || !(c > 0)) return 0.0;
     return c / std::hypot(g2x - g1x, g2y - g1y);
   }
 
@@ -251,14 +337,15 @@ class PointWorker {
     return o == ClipOutcome::clipped;
   }
 
-  bool apply_chord(int g, int h, PointResult& r) noexcept {
+  bool apply_chord(int t, PointResult& r) noexcept {
+    const int g = gap_from_[t], h = gap_to_[t];
     const double g1x = planes_[g].ax, g1y = planes_[g].ay, g2x = planes_[h].ax, g2y = planes_[h].ay;
     const double c = g1x * g2y - g1y * g2x;
-    if (g == h || (c == 0 && g1x * g2x + g1y * g2y > 0)) {
-      // The gap is the full turn (one sample direction): keep the half-plane towards it.
+    if (g == h || (gap_reflex_[t] && g1x * g2x + g1y * g2y > 0 && std::fabs(c) <= 1e-12 * (g1x * g1x + g1y * g1y + g2x * g2x + g2y * g2y))) {
+      // The gap is (nearly) the full turn: one sample direction. Keep the half-plane towards it.
       return clip_hs(HalfPlane{-g1x, -g1y, 0.0}, r);
     }
-    if (c > 0) {
+    if (!gap_reflex_[t] && c > 0) {
       // Chord through g1, g2: a = perp(g2 - g1) pointing away from s, b = a . g1 = cross(g1, g2).
       return clip_hs(HalfPlane{g2y - g1y, g1x - g2x, c}, r);
     }
@@ -286,15 +373,47 @@ class PointWorker {
     return clip_hs(HalfPlane{std::cos(dir), std::sin(dir), delta}, r);
   }
 
+  // Mean nearest-neighbour distance over s and its neighbours (their first kNN entries): a
+  // local version of the sample spacing, far less noisy than s's own nearest distance. Only
+  // evaluated for samples failing Lemma 5.
+  double local_spacing(std::size_t i) const noexcept {
+    const index_t* nb = knn_.indices.data() + i * knn_.k;
+    double sum = std::sqrt(knn_.dist2[i * knn_.k]);
+    int cnt = 1;
+    for (int j = 0; j < m_; ++j) {
+      const double d = knn_.dist2[static_cast<std::size_t>(nb[j]) * knn_.k];
+      if (std::isfinite(d)) {
+        sum += std::sqrt(d);
+        ++cnt;
+      }
+    }
+    return sum / cnt;
+  }
+
   double nearest_d2() const noexcept {
     for (int j = 0; j < m_; ++j)
       if (d2_[j] > 0) return d2_[j];
     return 0;
   }
 
+  // Point i widened to double (same values as PointView::coord, without the per-coordinate branch).
+  void load(std::size_t i, double out[3]) const noexcept {
+    const unsigned char* q = base_ + i * stride_;
+    if (f64_) {
+      std::memcpy(out, q, 3 * sizeof(double));
+    } else {
+      float f[3];
+      std::memcpy(f, q, 3 * sizeof(float));
+      for (int d = 0; d < 3; ++d) out[d] = static_cast<double>(f[d]);
+    }
+  }
+
   const PointView& points_;
   const KnnResult& knn_;
   const Params& p_;
+  const unsigned char* base_;
+  std::size_t stride_;
+  bool f64_;
   RestrictedVoronoiCell cell_;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver_;
   double q_[kMaxCellNeighbours][3];
@@ -304,6 +423,7 @@ class PointWorker {
   int order_[kMaxCellNeighbours];
   int gap_from_[kMaxCellNeighbours + 1];
   int gap_to_[kMaxCellNeighbours + 1];
+  bool gap_reflex_[kMaxCellNeighbours + 1];
   int m_ = 0;
 };
 
@@ -337,6 +457,14 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
   p.min_test = options.min_test_neighbours;
   p.early_exit = options.early_exit;
   p.band = options.boundary_band;
+  for (int i = 0; i < kSectors; ++i) {
+    // Extent of sectors i..i+d = angle(end of i+d) - angle(start of i); 1e-6° covers the rounding
+    // of the pseudo-angle at sector borders.
+    const double start = pseudo_to_degrees(4.0 * i / kSectors);
+    int d = 0;
+    while (d < kSectors && pseudo_to_degrees(4.0 * (i + d + 2) / kSectors) - start < options.max_gap_degrees - 1e-6) ++d;
+    p.sector_reach[i] = d;
+  }
 
   LfsResult res;
   res.phi.resize(n);
@@ -350,6 +478,7 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
                     [&](const tbb::blocked_range<std::size_t>& range) {
                       PointWorker worker(points, knn, p);  // ~20 KB scratch, once per block
                       for (std::size_t i = range.begin(); i != range.end(); ++i) {
+                        if (i + 3 < range.end()) worker.prefetch(i + 3);
                         const PointResult r = worker.run(i);
                         res.phi[i] = r.phi;
                         for (int d = 0; d < 3; ++d) res.normals[3 * i + d] = r.normal[d];

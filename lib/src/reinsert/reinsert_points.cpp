@@ -17,7 +17,8 @@ namespace lfsrecon {
 namespace {
 
 using Vec3 = Eigen::Vector3d;
-constexpr double kFlipTol = 1e-10;  // cot-sum slack: co-circular quads must not flip back and forth
+constexpr double kFlipTol = 1e-10;
+constexpr std::size_t kSearchTriangles = 96;  // fallback search: triangles around the walk's start  // cot-sum slack: co-circular quads must not flip back and forth
 
 // Triangle mesh with edge adjacency (adj[t][k] = triangle across edge (T[t][k], T[t][k+1])) and one
 // incident triangle per vertex. Orientation-free navigation (finds edges by vertex sets), so a
@@ -121,11 +122,16 @@ class FlipMesh {
     const index_t u = A[t][k];
     if (u == invalid_index) return false;
     const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
-    const int ku = slot_of_edge(u, x, y);
+    int ku = slot_of_edge(u, x, y);
     if (ku < 0) return false;
-    if (T[u][ku] == x) {  // same direction in both: seam of a non-orientable mesh
-      ++d.flips_refused_seam;
-      return false;
+    if (T[u][ku] == x) {
+      // Same direction in both: the seam of a non-orientable mesh (orientable meshes have none,
+      // the site mesh is BFS-oriented). Reversing u moves the seam onto u's other two edges, which
+      // is as valid; without it the long site edges along the seam could never be flipped away.
+      std::swap(T[u][1], T[u][2]);
+      std::swap(A[u][0], A[u][2]);
+      ++d.seam_moves;
+      ku = slot_of_edge(u, x, y);
     }
     const index_t w = T[u][(ku + 2) % 3];
     if (w == p) return false;
@@ -262,7 +268,7 @@ class FlipMesh {
     const index_t x = T[t][k], y = T[t][(k + 1) % 3];
     const Vec3 nt = normal(t);
     const Vec3 nn = (P[x] - P[y]).cross(P[p] - P[y]);  // (y, x, p)
-    if (!(nn.norm() > 0) || nn.dot(nt) < opt_.fold_cos * nn.norm() * nt.norm()) return false;
+    if (!(nn.norm() > 0) || nn.dot(nt) < opt_.attach_cos * nn.norm() * nt.norm()) return false;
     const index_t n = static_cast<index_t>(T.size());
     T.push_back({y, x, p});
     A.push_back({t, invalid_index, invalid_index});
@@ -330,7 +336,7 @@ class FlipMesh {
     index_t tin = invalid_index, tout = invalid_index;
     int kout = -1;
     std::array<double, 3> bin{};
-    for (std::size_t q = 0; q < search_list.size() && q < 4 * opt_.max_walk; ++q) {
+    for (std::size_t q = 0; q < search_list.size() && q < kSearchTriangles; ++q) {
       const index_t t = search_list[q];
       const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
       const Vec3 nrm = (b - a).cross(c - a);
@@ -341,7 +347,12 @@ class FlipMesh {
         l[1] = (a - c).cross(p - c).dot(nrm) / n2;
         l[2] = 1.0 - l[0] - l[1];
         const double h = std::fabs((p - a).dot(nrm)) / std::sqrt(n2);
-        if (std::min({l[0], l[1], l[2]}) >= -opt_.on_edge_tolerance) {
+        // Only triangles next to p count: on a closed surface a far sheet (the other side of a
+        // sphere) also "contains" the projection.
+        const double lmax = std::sqrt(std::max({(b - a).squaredNorm(), (c - b).squaredNorm(), (a - c).squaredNorm()}));
+        const bool near = h <= 0.5 * lmax && (p - (a + b + c) / 3.0).norm() <= 1.5 * lmax;
+        if (!near) {
+        } else if (std::min({l[0], l[1], l[2]}) >= -opt_.on_edge_tolerance) {
           if (h < best_in) best_in = h, tin = t, bin = l;
         } else {
           for (int i = 0; i < 3; ++i) {
@@ -376,6 +387,9 @@ class FlipMesh {
     for (const index_t t : search_list) {
       std::array<double, 3> l{};
       if (!barycentric(p, t, l)) continue;
+      const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
+      const double lmax = std::sqrt(std::max({(b - a).squaredNorm(), (c - b).squaredNorm(), (a - c).squaredNorm()}));
+      if ((p - (a + b + c) / 3.0).norm() > 1.5 * lmax) continue;
       const double mn = std::min({l[0], l[1], l[2]});
       if (mn > best_min) best_min = mn, tin = t, bin = l;
     }
@@ -535,11 +549,25 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
       ++mesh.d.unowned;
       continue;
     }
+    if (owner[v] >= n || hop[v] == std::numeric_limits<std::uint32_t>::max())
+      throw Error(ErrorCode::invalid_argument, "reinsert_points: point " + std::to_string(v) +
+                                                   " has an owner >= n or no hop distance");
     order.push_back(static_cast<index_t>(v));
   }
-  std::sort(order.begin(), order.end(), [&](index_t a, index_t b) {
-    return std::tie(owner[a], hop[a], a) < std::tie(owner[b], hop[b], b);
-  });
+  // (owner, hop, index) order by two stable counting sorts (hop, then owner): O(n), no comparisons.
+  {
+    std::uint32_t max_hop = 0;
+    for (const index_t v : order) max_hop = std::max(max_hop, hop[v]);
+    std::vector<std::size_t> count(static_cast<std::size_t>(max_hop) + 2, 0);
+    for (const index_t v : order) ++count[hop[v] + 1];
+    for (std::size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
+    std::vector<index_t> tmp(order.size());
+    for (const index_t v : order) tmp[count[hop[v]]++] = v;
+    count.assign(n + 1, 0);
+    for (const index_t v : tmp) ++count[owner[v] + 1];
+    for (std::size_t i = 1; i <= n; ++i) count[i] += count[i - 1];
+    for (const index_t v : tmp) order[count[owner[v]]++] = v;
+  }
 
   std::vector<index_t> stack;
   std::vector<index_t> failed;

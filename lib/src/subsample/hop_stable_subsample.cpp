@@ -64,15 +64,18 @@ struct BallSearch {
   }
 };
 
-std::vector<std::uint64_t> resolve_priorities(std::size_t n, const HopStableOptions& options) {
+// The caller's priorities are used in place; the default ones are generated into `storage`.
+std::span<const std::uint64_t> resolve_priorities(std::size_t n, const HopStableOptions& options,
+                                                  std::vector<std::uint64_t>& storage) {
   if (!options.priorities.empty()) {
     if (options.priorities.size() != n) {
       throw Error(ErrorCode::invalid_argument, "hop_stable_subsample: " + std::to_string(options.priorities.size()) +
                                                    " priorities for " + std::to_string(n) + " vertices");
     }
-    return {options.priorities.begin(), options.priorities.end()};
+    return options.priorities;
   }
-  std::vector<std::uint64_t> p(n);
+  std::vector<std::uint64_t>& p = storage;
+  p.resize(n);
   const std::uint64_t base = splitmix64(options.seed);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) p[i] = splitmix64(base + i);
@@ -110,7 +113,7 @@ SubsampleResult finish(const CsrGraph& g, const std::vector<unsigned char>& stat
   return res;
 }
 
-void sort_by_priority(std::vector<index_t>& order, const std::vector<std::uint64_t>& prio) {
+void sort_by_priority(std::vector<index_t>& order, std::span<const std::uint64_t> prio) {
   std::sort(order.begin(), order.end(), [&](index_t a, index_t b) { return prio[a] != prio[b] ? prio[a] < prio[b] : a < b; });
 }
 
@@ -137,7 +140,8 @@ std::vector<std::uint64_t> coordinate_priorities(const PointView& points, std::u
 SubsampleResult hop_stable_subsample_sequential(const CsrGraph& graph, const HopStableOptions& options) {
   using namespace detail;
   const std::size_t n = graph.vertex_count();
-  const std::vector<std::uint64_t> prio = resolve_priorities(n, options);
+  std::vector<std::uint64_t> storage;
+  const std::span<const std::uint64_t> prio = resolve_priorities(n, options, storage);
   std::vector<index_t> order(n);
   std::iota(order.begin(), order.end(), index_t{0});
   sort_by_priority(order, prio);
@@ -151,7 +155,8 @@ SubsampleResult hop_stable_subsample_sequential(const CsrGraph& graph, const Hop
 SubsampleResult hop_stable_subsample(const CsrGraph& graph, const HopStableOptions& options) {
   using namespace detail;
   const std::size_t n = graph.vertex_count();
-  const std::vector<std::uint64_t> prio = resolve_priorities(n, options);
+  std::vector<std::uint64_t> storage;
+  const std::span<const std::uint64_t> prio = resolve_priorities(n, options, storage);
   const unsigned hops = options.hops;
   auto higher = [&](index_t u, index_t v) { return prio[u] != prio[v] ? prio[u] < prio[v] : u < v; };
 

@@ -21,7 +21,8 @@ namespace {
 struct VoronoiSetup {
   const CsrGraph& g;
   std::vector<index_t> sites;  // sorted, unique
-  std::vector<double> xyz;     // 3n, or empty (no Euclidean criterion)
+  std::vector<double> xyz_copy;  // widened coordinates when the input is not packed doubles
+  const double* xyz = nullptr;   // 3n, or null (no Euclidean criterion)
   std::span<const std::uint64_t> prio;
 
   VoronoiSetup(const CsrGraph& graph, std::span<const index_t> raw_sites, const PointView& points,
@@ -41,9 +42,14 @@ struct VoronoiSetup {
         throw Error(ErrorCode::invalid_argument, "graph_voronoi: " + std::to_string(points.size()) + " points for " +
                                                      std::to_string(n) + " vertices");
       }
-      xyz.resize(3 * n);
-      for (std::size_t i = 0; i < n; ++i) {
-        for (int d = 0; d < 3; ++d) xyz[3 * i + d] = points.coord(i, d);
+      if (points.scalar_type() == ScalarType::f64 && points.stride_bytes() == 3 * sizeof(double)) {
+        xyz = static_cast<const double*>(points.data());
+      } else {
+        xyz_copy.resize(3 * n);
+        for (std::size_t i = 0; i < n; ++i) {
+          for (int d = 0; d < 3; ++d) xyz_copy[3 * i + d] = points.coord(i, d);
+        }
+        xyz = xyz_copy.data();
       }
     }
     if (!prio.empty() && prio.size() != n) {
@@ -52,8 +58,11 @@ struct VoronoiSetup {
     }
   }
 
+  VoronoiSetup(const VoronoiSetup&) = delete;  // xyz may point into xyz_copy
+  VoronoiSetup& operator=(const VoronoiSetup&) = delete;
+
   [[nodiscard]] double dist2(index_t a, index_t b) const noexcept {
-    if (xyz.empty()) return 0.0;
+    if (xyz == nullptr) return 0.0;
     const double dx = xyz[3 * a] - xyz[3 * b];
     const double dy = xyz[3 * a + 1] - xyz[3 * b + 1];
     const double dz = xyz[3 * a + 2] - xyz[3 * b + 2];

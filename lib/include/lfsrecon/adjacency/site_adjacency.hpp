@@ -3,7 +3,7 @@
 // pair is *certified* when it has at least w_min witness edges.
 //
 // Why the rule is this permissive [proposal, deviates from pipeline.md §2.5 (ii)]: in our pipeline
-// the certified graph is only the candidate set of step 6, which keeps a triangle only when the
+// the certified graph (with its 2-ring) is only the candidate set of step 6, which keeps a triangle only when the
 // tangent-plane Delaunay umbrellas of all three corners agree. A missing true neighbour corrupts
 // the umbrellas of both ends (a wrong, too large cell), while a superfluous candidate is simply not
 // a Delaunay neighbour and has no effect. So the certification must err on the side of keeping

@@ -2,16 +2,19 @@
 // consensus") [proposal, pipeline.md §2.6 gives two alternatives; this is the lead's umbrella
 // design with exact cells].
 //
-// 1. Umbrella of each site a: its certified neighbours b are projected into a's tangent plane (PCA
-//    normal at a) and a's cell is clipped by the half-planes x.q'_b <= |ab|^2 / 2 with the 3D length
-//    (RestrictedVoronoiCell, exact combinatorics). With 3D lengths the cell vertex of neighbours
-//    (b, c) is where the line of points equidistant from a, b, c meets a's tangent plane, so on a
-//    sphere every site's umbrella is a fan of the 3D Delaunay (convex hull) triangulation whatever
-//    the tangent plane: the umbrellas of different sites agree far more often than with 2D
-//    projected distances (why not the projected 2D Voronoi cell).
+// 1. Umbrella of each site a: its candidates - the certified neighbours and their certified
+//    neighbours (2-ring) - are projected into a's tangent plane (PCA normal at a) and a's cell is
+//    clipped by the half-planes x.q'_b <= |ab|^2 / 2 with the 3D length (RestrictedVoronoiCell,
+//    exact combinatorics). Why the 2-ring: hop-metric regions of four sites around a quad touch
+//    along one diagonal only, often not the Delaunay one; with the 1-ring alone the umbrellas of
+//    the quad's corners then contradict each other (measured: 4 holes on a 3000-point sphere,
+//    none with the 2-ring). Why 3D lengths: the cell vertex of neighbours (b, c) is where the line
+//    of points equidistant from a, b, c meets a's tangent plane, so on a sphere every umbrella is a
+//    fan of the 3D Delaunay (convex hull) triangulation whatever the tangent plane; the umbrellas of
+//    different sites agree far more often than with projected 2D distances.
 //    Consecutive cell edges (b, c) form a wedge that *proposes* triangle (a, b, c) unless it is
 //    open: the vertex lies on the start box (unbounded cell), farther than max_circumradius_ratio
-//    times the longer of |ab|, |ac|, the angle b-a-c exceeds theta_open, or b, c are not certified.
+//    times the longer of |ab|, |ac|, or the angle b-a-c exceeds theta_open (surface boundary).
 // 2. Consensus: a triangle is kept iff all three corners propose it. An edge is then in <= 2
 //    triangles (both must be wedges next to it in each endpoint's single umbrella), so the only
 //    defects are holes where umbrellas disagree and vertices whose kept wedges form several fans.
@@ -21,12 +24,14 @@
 //    half its corners are boundary evidence (the gap holds an open wedge, and, when φ-stage boundary
 //    flags are given, the site's region holds a flagged point). Filling: min-max-angle dynamic
 //    programme over triangulations of the loop, triangles positively oriented in the loop's Newell
-//    plane, never creating an edge that exists. Then pinched vertices lose all but their largest fan
-//    and short loops are filled again (repair_rounds); a final pinch removal guarantees a manifold.
+//    plane, never creating an edge that exists; the patch must agree with the BFS orientation of
+//    every triangle on the loop (else the loop runs around a fold and gluing a disk would make the
+//    surface non-orientable: refused). Then pinched vertices lose all but their largest fan and
+//    short loops are filled again (repair_rounds); a final pinch removal guarantees a manifold.
 // 4. Orientation by BFS per component; a non-orientable component (Möbius) is reported and left
 //    valid. Boundary loops are traced on the result.
-// Triangles use point indices. Complexity: O(sum over sites of d^2) for umbrellas (d = certified
-// degree, exact clipping), O(F log F) for repair; umbrellas are parallel (TBB), everything else is
+// Triangles use point indices. Complexity: O(sum over sites of d^2) for umbrellas (d = 2-ring
+// size, ~20; exact clipping), O(F log F) for repair; umbrellas are parallel (TBB), everything else is
 // sequential over the (small) site mesh. Deterministic for any thread count.
 // Thread-safety: reentrant; runs in the caller's task arena.
 #pragma once

@@ -10,16 +10,21 @@
 // depend on which search structure produced the candidate.
 //
 // Algorithm: one ball query of radius c*phi(s) per sample. When a KnnResult is given and the
-// k-th neighbour of s lies strictly farther than c*phi(s) (or the row holds all n-1 other points),
-// the row already contains the whole ball and no search is run; otherwise a nanoflann kd-tree
-// (built only if some query needs it) answers with a slightly inflated radius and every candidate is
-// re-checked with the exact formula above. The rows "ball(s)" and their transpose are merged (max),
-// intersected (min) or merged and filtered (mutual). All assembly is count-then-fill into
-// fixed positions, so the graph is bit-identical for every thread count.
+// k-th neighbour of s lies strictly farther than c*phi(s) (or the row is padded, i.e. holds all
+// n-1 other points), the row already contains the whole ball and no search is run; "strictly"
+// matters: with k-th distance == radius, tied points beyond the row may belong to the ball. The
+// remaining balls are answered by a nanoflann kd-tree (built only if more than 16 balls need it,
+// overlapping the kNN-row pass; fewer are linear scans), searched with a slightly inflated radius
+// and every candidate re-decided with the exact formula above. out(s) = ball(s) filtered by the
+// rule's symmetric condition; the max rule then adds the transposed pairs with
+// r(s) < |st| <= r(t) (none when phi is constant, and then out() is the graph as is). Assembly is
+// count-then-fill into prefix-sum positions with each row sorted, so the graph is bit-identical for
+// every thread count.
 //
 // Samples with non-finite phi are degenerate: they get no edges at all (they are counted).
-// Complexity: O(n log n) for the tree (if needed) + O(sum of ball sizes) expected; memory
-// O(n + |E|). Thread-safety: reentrant; runs in the caller's task arena.
+// Complexity: O(n log n) for the tree (if needed) + O(n k + sum of ball sizes) expected; memory
+// O(n + |E|) (about 8n + 4|out| + 4|E| bytes besides the result when phi varies).
+// Thread-safety: reentrant; runs in the caller's task arena.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -47,7 +52,7 @@ struct NeighbourhoodGraphDiagnostics {
   std::size_t max_degree = 0;
   double mean_degree = 0.0;             ///< 2|E| / n
   std::size_t queries_from_knn = 0;     ///< balls answered completely by the kNN row
-  std::size_t queries_from_tree = 0;    ///< balls that needed a kd-tree radius search
+  std::size_t queries_from_tree = 0;    ///< balls that needed a search (kd-tree or, if <= 16, a linear scan)
   std::size_t isolated = 0;             ///< vertices of degree 0 (degenerate ones included)
   std::size_t degenerate = 0;           ///< samples with non-finite phi (no edges by contract)
 };

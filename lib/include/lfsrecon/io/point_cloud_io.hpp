@@ -6,7 +6,10 @@
 // file, a directory) throw Error(io). A leading UTF-8 byte-order mark and CRLF line ends are accepted.
 // Writers write to a temporary file beside the target and rename it at the end, so a failure
 // never leaves a partial file and never damages an existing one (Error(io)).
-// Cost: O(file size); the whole file is read with one read() and decoded by a single thread.
+// Binary PLY may carry trailing bytes after the last element (ignored); ascii PLY may not.
+// Cost: O(file size), one thread, no per-point allocation. Files are read with one read(), except
+// large binary PLY files with a plain vertex layout (x/y/z float or double, float normals, no other
+// vertex property), which are streamed through a 256 KiB buffer straight into the output arrays.
 // Thread-safety: all functions are reentrant; distinct files may be read/written concurrently.
 #pragma once
 #include <cstdint>

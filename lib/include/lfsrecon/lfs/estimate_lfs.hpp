@@ -49,9 +49,10 @@ struct LfsOptions {
   double test_radius_factor = 0.0;
   std::size_t min_test_neighbours = 6;
   /// is_boundary for samples failing Lemma 5: only when the estimated distance to the sample front
-  /// (front_distance) is <= boundary_band * (nearest-neighbour distance). +inf = every sample that
-  /// fails Lemma 5 (the literal premise test). Does not affect φ: H_s is applied on failure.
-  double boundary_band = 0.75;
+  /// (front_distance) is <= boundary_band * (local spacing: mean nearest-neighbour distance of s and
+  /// its k neighbours). +inf = every sample failing Lemma 5 (the literal premise test). Does not
+  /// affect φ: H_s is applied on every failure.
+  double boundary_band = 0.8;
   bool early_exit = true;         ///< security-radius exit (identical cells; off only for testing)
   std::size_t grain = 512;        ///< points per parallel task
 };
@@ -71,8 +72,10 @@ struct LfsDiagnostics {
 
 struct LfsResult {
   std::vector<double> phi;            ///< n; NaN for degenerate samples
-  std::vector<float> normals;         ///< 3n, unit normal of the PCA plane (unoriented)
-  std::vector<std::uint8_t> is_boundary;  ///< n; 1 = failed Lemma 5's premise or unbounded cell
+  std::vector<float> normals;         ///< 3n, unit normal of the PCA plane (unoriented; 0 if degenerate)
+  /// n; 1 = cell unbounded by the neighbours, or Lemma 5 failed with the sample front within
+  /// boundary_band local spacings (see LfsOptions::boundary_band)
+  std::vector<std::uint8_t> is_boundary;
   std::vector<CellStatus> status;     ///< n
   /// n; distance from s to the nearest chord g1 g2 of an angular gap failing Lemma 5 (the local
   /// sample front; 0 when s lies on it, i.e. a gap >= 180°), +inf when Lemma 5 holds, NaN if degenerate.

@@ -182,8 +182,9 @@ class RestrictedVoronoiCell {
     double r2 = 0, up = 0;
     for (int t = 0; t < size_; ++t) {
       const CellVertex& v = verts_[cur_][t];
-      r2 = std::fmax(r2, v.x * v.x + v.y * v.y);
-      up = std::fmax(up, v.radius_upper);
+      const double d2 = v.x * v.x + v.y * v.y;
+      r2 = d2 > r2 ? d2 : r2;
+      up = v.radius_upper > up ? v.radius_upper : up;
     }
     radius2_ = r2;
     radius2_upper_ = up * up * (1.0 + 1e-14);

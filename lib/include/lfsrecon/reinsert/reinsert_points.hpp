@@ -10,12 +10,15 @@
 //     relative tolerance of 0 (keeps zero-area triangles out on lattices);
 //   * beyond a boundary edge: a new boundary triangle on that edge (grows the mesh to the true
 //     boundary: the site mesh stops short of it);
-//   * on an existing vertex (exact duplicate): skipped, counted.
+//   * on an existing vertex (exact duplicate): skipped, counted; p above a vertex of the coarse mesh
+//     (its projection misses every adjacent triangle, the normal cone of a convex vertex): the
+//     adjacent triangle with the largest smallest barycentric coordinate takes it.
 // After each insertion the star of p is made locally Delaunay by Lawson flips with the intrinsic
 // criterion: edge (x,y) of (x,y,z),(y,x,w) is flipped when cot(z) + cot(w) < 0 (angles from 3D
-// edge lengths), unless it is a boundary edge, a seam edge (both triangles traverse it the same
-// way), the new edge exists already, or the flip folds the surface (new normals at more than
-// 120 degrees to each other or against the old pair). A global flip pass runs on the site mesh
+// edge lengths), unless it is a boundary edge, the new edge exists already, or the flip folds the
+// surface (new normals at more than 120 degrees to each other or against the old pair). On a
+// non-orientable mesh an edge on the orientation seam is flipped after reversing one triangle
+// (moving the seam). A global flip pass runs on the site mesh
 // first and on the final mesh last, so a planar sample gives its Delaunay triangulation.
 // Splits, attachments and flips keep the mesh an oriented manifold (the orientation of the site
 // mesh is inherited), the Euler characteristic and the number of boundary loops unchanged.
@@ -23,7 +26,7 @@
 // Order: points sorted by (owner, hop, index) - region by region, centre out. Sequential and
 // deterministic [the region-parallel variant of pipeline.md §2.7 is not implemented]; points whose
 // walk fails are retried after the others (twice).
-// Complexity: O(n) expected (O(1) walk and flips per point), plus an O(n log n) sort of the order.
+// Complexity: O(n) expected (O(1) walk and flips per point; the order is two counting sorts).
 // Memory: positions copy + 3 index triples per triangle + one triangle per vertex.
 // Thread-safety: reentrant; sequential.
 #pragma once
@@ -43,6 +46,10 @@ namespace lfsrecon {
 struct ReinsertOptions {
   double on_edge_tolerance = 1e-9;  ///< barycentric coordinate below which p is put on the edge
   double fold_cos = -0.5;           ///< flips/attachments with normals below this cosine are refused
+  /// A boundary triangle (y, x, p) is attached only if its normal is within acos(attach_cos) of the
+  /// triangle it grows from: on a twisted boundary (Möbius) looser values let the boundary fold
+  /// back over itself in long slivers.
+  double attach_cos = -0.5;
   std::size_t max_walk = 512;       ///< triangles visited by one location walk
   bool delaunay_passes = true;      ///< global flip pass before and after the insertions
 };
@@ -62,7 +69,7 @@ struct ReinsertDiagnostics {
   std::size_t flips = 0;
   std::size_t flips_refused_existing = 0;
   std::size_t flips_refused_fold = 0;
-  std::size_t flips_refused_seam = 0;
+  std::size_t seam_moves = 0;          ///< Möbius-type seam moved to flip an edge on it (non-orientable only)
   bool flip_cap_reached = false;       ///< safety cap on flips hit (mesh still valid, maybe not Delaunay)
 };
 
@@ -75,7 +82,8 @@ struct ReconstructedMesh {
 };
 
 /// `graph`, `owner`, `hop` as produced by steps 2 and 4 (size n); `site_mesh` from step 6.
-/// Throws Error(invalid_argument) on size mismatches or a triangle index >= n.
+/// Throws Error(invalid_argument) on size mismatches, a triangle index >= n, or an owner >= n (or
+/// with an infinite hop).
 ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
                                   std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
                                   const ReinsertOptions& options = {});

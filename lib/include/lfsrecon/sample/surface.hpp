@@ -1,6 +1,8 @@
 // Analytic test surfaces with known geometry and topology: the ground truth every later stage is
 // judged against. Each shape knows its closest-point map (for geometric error), its normal, its
 // local feature size by Definition 2 of Scheffer & Vahrenhold (with boundary), and its topology.
+// All functions are pure (thread-safe); each costs O(1) except where noted (the Möbius strip and
+// the saddle use a small numeric search, a few microseconds per call). Formulas: lib/src/sample/TRUTH.md.
 #pragma once
 #include <Eigen/Core>
 #include <string>
@@ -41,9 +43,31 @@ struct SurfaceFacts {
   double area = 0;
 };
 
+/// Topology and area (closed form, or converged quadrature for the ellipsoid and Möbius strip).
 SurfaceFacts surface_facts(const ShapeParams& p);
 
 /// The point of the surface (boundary included) nearest to x.
 Eigen::Vector3d closest_point(const ShapeParams& p, const Eigen::Vector3d& x);
+
+/// Unit normal of the surface at closest_point(p, x). Orientation: outward for closed surfaces,
+/// hemisphere and cylinder; +z side for disk, annulus and saddle; for the (non-orientable) Möbius
+/// strip the sign follows the parametrisation at the located parameter (treat it as unoriented).
+Eigen::Vector3d surface_normal(const ShapeParams& p, const Eigen::Vector3d& x);
+
+/// True for the shapes with a boundary (disk, annulus, hemisphere, cylinder, moebius, saddle).
+bool has_boundary(Shape s);
+
+/// Euclidean (3D, not geodesic) distance from x to the boundary curve(s); +inf for closed shapes.
+double boundary_distance(const ShapeParams& p, const Eigen::Vector3d& x);
+
+/// Axis-aligned bounding box of the surface (exact).
+void bounding_box(const ShapeParams& p, Eigen::Vector3d& lo, Eigen::Vector3d& hi);
+
+/// True when lfs has a closed form (all shapes except moebius and saddle).
+bool has_analytic_lfs(Shape s);
+
+/// Closed-form local feature size (Definition 2, see TRUTH.md) at the surface point nearest to x.
+/// Throws Error(invalid_argument) when has_analytic_lfs(p.shape) is false (use LfsTruth).
+double lfs_analytic(const ShapeParams& p, const Eigen::Vector3d& x);
 
 }  // namespace lfsrecon

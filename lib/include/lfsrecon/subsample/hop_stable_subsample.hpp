@@ -13,9 +13,13 @@
 // Shun, SPAA 2012): an undecided vertex joins when every higher-priority vertex of its k-ball is
 // already excluded; then the balls of the joiners are excluded. Decisions read a state frozen at the
 // start of the round, so the result AND the round count are the same for any thread count, and the
-// set equals hop_stable_subsample_sequential() exactly.
-// Complexity: O(sum over checked vertices of their k-ball) per round, few rounds in practice
-// (reported); memory O(n) plus one n-sized stamp array per worker thread. No per-vertex allocation.
+// set equals hop_stable_subsample_sequential() exactly. A vertex that was blocked by an undecided
+// higher-priority vertex re-searches its ball only once that blocker is decided. After 48 rounds
+// the rest is finished by the greedy scan (same set): random priorities need ~5-6 rounds on 1e6
+// points, adversarial ones (priority = position along a path) would need n / (k + 1).
+// Complexity: O(sum over searched vertices of their k-ball) per round, about 1.1 ball searches per
+// vertex in total on a planar sample (reported); memory O(n) plus one n-sized stamp array per
+// worker thread. No per-vertex allocation.
 // Thread-safety: reentrant; runs in the caller's task arena.
 #pragma once
 #include <cstddef>

@@ -1,0 +1,82 @@
+// The whole reconstruction (Algorithm 1 of Dumitriu et al. with the boundary-aware step 1 of
+// Scheffer & Vahrenhold): kNN -> φ -> neighbourhood graph -> hop-stable subsample -> graph Voronoi
+// -> certified adjacencies -> faces -> reinsertion, each stage a free function of its own header;
+// this header only chains them, times them, reports progress and collects diagnostics.
+//
+// Contract: the output mesh's vertices are the input points, in input order (mesh.vertices has
+// 3n doubles, also for points that are not used). Points with a non-finite coordinate and points
+// whose φ is degenerate take no part and are listed in `excluded`. Output is manifold (every edge
+// in one or two triangles, every vertex link one disk or one half-disk), without degenerate or
+// duplicate triangles, consistently oriented per orientable component. Same output for any
+// thread count: every stage is deterministic.
+// Errors: Error(cancelled) when the progress callback returns false; Error(invalid_argument) for
+// options out of range. Runs in the caller's tbb::task_arena.
+// Complexity: O(n k) time for the local stages, dominated by kNN and φ; memory O(n (k + degree)).
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "lfsrecon/adjacency/site_adjacency.hpp"
+#include "lfsrecon/core/point_cloud.hpp"
+#include "lfsrecon/core/point_view.hpp"
+#include "lfsrecon/faces/site_faces.hpp"
+#include "lfsrecon/graph/neighbourhood_graph.hpp"
+#include "lfsrecon/knn/knn.hpp"
+#include "lfsrecon/lfs/estimate_lfs.hpp"
+#include "lfsrecon/reinsert/reinsert_points.hpp"
+#include "lfsrecon/subsample/hop_stable_subsample.hpp"
+#include "lfsrecon/voronoi/graph_voronoi.hpp"
+
+namespace lfsrecon {
+
+/// Called between and inside stages with the stage name and the overall fraction done in [0, 1]
+/// (monotone), from the thread that called reconstruct. Return false to cancel.
+using ProgressCallback = std::function<bool(std::string_view stage, double fraction)>;
+
+struct ReconstructOptions {
+  KnnOptions knn{};                       ///< k = 16, WSPD
+  LfsOptions lfs{};
+  NeighbourhoodGraphOptions graph{};      ///< c = 2.5
+  unsigned hops = 3;                      ///< k of the k-hop-stable subsample
+  SiteAdjacencyOptions adjacency{};
+  SiteFacesOptions faces{};
+  ReinsertOptions reinsert{};
+  std::uint64_t seed = 0;                 ///< mixed into the coordinate-derived priorities
+  ProgressCallback progress{};
+};
+
+struct StageTime {
+  std::string name;  ///< knn, lfs, graph, subsample, voronoi, adjacency, faces, reinsert
+  double seconds = 0;
+};
+
+struct ReconstructDiagnostics {
+  std::size_t points = 0, non_finite = 0, degenerate = 0, unused = 0;
+  std::size_t sites = 0, site_triangles = 0;
+  LfsDiagnostics lfs;
+  NeighbourhoodGraphDiagnostics graph;
+  SubsampleDiagnostics subsample;
+  GraphVoronoiDiagnostics voronoi;
+  SiteAdjacencyDiagnostics adjacency;
+  SiteFacesDiagnostics faces;
+  ReinsertDiagnostics reinsert;
+};
+
+struct Reconstruction {
+  TriangleMesh mesh;                                  ///< vertices = the input points, in input order
+  std::vector<std::vector<index_t>> boundary_loops;   ///< vertex sequences of the boundary
+  bool orientable = true;
+  std::vector<index_t> excluded;                      ///< non-finite or degenerate input points
+  std::vector<double> phi;                            ///< φ per input point (NaN where excluded)
+  std::vector<float> normals;                         ///< 3n PCA normals (0 where excluded)
+  std::vector<std::uint8_t> is_boundary;              ///< n, from the φ stage
+  std::vector<StageTime> stages;
+  ReconstructDiagnostics diagnostics;
+};
+
+Reconstruction reconstruct(const PointView& points, const ReconstructOptions& options = {});
+
+}  // namespace lfsrecon

@@ -1,0 +1,164 @@
+// Chains the stages of the reconstruction; see mesh/reconstruct.hpp.
+// Non-finite input points are compacted away first (no stage sees them), results are mapped back
+// to input indices at the end. Points whose φ is degenerate stay in the arrays but have no graph
+// edges, hence no owner, and are skipped by reinsertion.
+#include "lfsrecon/mesh/reconstruct.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "lfsrecon/core/error.hpp"
+
+namespace lfsrecon {
+namespace {
+
+// Rough share of the total time of each stage, so that progress moves smoothly.
+struct StagePlan {
+  const char* name;
+  double weight;
+};
+constexpr StagePlan kStages[] = {{"knn", 0.30}, {"lfs", 0.20}, {"graph", 0.12}, {"subsample", 0.06},
+                                 {"voronoi", 0.05}, {"adjacency", 0.05}, {"faces", 0.07}, {"reinsert", 0.15}};
+
+class StageRunner {
+ public:
+  StageRunner(const ProgressCallback& progress, std::vector<StageTime>& times) : progress_(progress), times_(times) {}
+
+  template <typename F>
+  decltype(auto) run(std::size_t stage, F&& f) {
+    report(kStages[stage].name, done_);
+    const auto t0 = std::chrono::steady_clock::now();
+    struct Finish {
+      StageRunner* self; std::size_t stage; std::chrono::steady_clock::time_point t0;
+      ~Finish() {
+        self->times_.push_back({kStages[stage].name, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+        self->done_ += kStages[stage].weight;
+      }
+    } finish{this, stage, t0};
+    return f();
+  }
+
+  void report(const char* name, double fraction) const {
+    if (progress_ && !progress_(name, std::min(1.0, fraction))) throw Error(ErrorCode::cancelled, std::string("cancelled during ") + name);
+  }
+
+ private:
+  const ProgressCallback& progress_;
+  std::vector<StageTime>& times_;
+  double done_ = 0;
+};
+
+}  // namespace
+
+Reconstruction reconstruct(const PointView& input, const ReconstructOptions& options) {
+  Reconstruction out;
+  const std::size_t n_in = input.size();
+  if (n_in > std::numeric_limits<index_t>::max() - 1)
+    throw Error(ErrorCode::resource, "reconstruct: more points than 32-bit indices address");
+  out.diagnostics.points = n_in;
+  out.mesh.vertices.resize(3 * n_in);
+  for (std::size_t i = 0; i < n_in; ++i)
+    for (int d = 0; d < 3; ++d) out.mesh.vertices[3 * i + static_cast<std::size_t>(d)] = input.coord(i, d);
+
+  // Compact the finite points: `kept[j]` is the input index of working point j.
+  std::vector<index_t> kept;
+  kept.reserve(n_in);
+  for (std::size_t i = 0; i < n_in; ++i) {
+    const double* p = &out.mesh.vertices[3 * i];
+    if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))
+      kept.push_back(static_cast<index_t>(i));
+    else
+      out.excluded.push_back(static_cast<index_t>(i));
+  }
+  out.diagnostics.non_finite = out.excluded.size();
+  std::vector<double> compact;
+  PointView points = input;
+  if (kept.size() != n_in) {
+    compact.resize(3 * kept.size());
+    for (std::size_t j = 0; j < kept.size(); ++j)
+      for (std::size_t d = 0; d < 3; ++d) compact[3 * j + d] = out.mesh.vertices[3 * kept[j] + d];
+    points = PointView(compact.data(), kept.size());
+  }
+  const std::size_t n = points.size();
+
+  out.phi.assign(n_in, std::numeric_limits<double>::quiet_NaN());
+  out.normals.assign(3 * n_in, 0.0f);
+  out.is_boundary.assign(n_in, 0);
+  StageRunner runner(options.progress, out.stages);
+  if (n < 3) {
+    for (index_t i : kept) out.excluded.push_back(i);
+    std::sort(out.excluded.begin(), out.excluded.end());
+    out.diagnostics.unused = n_in;
+    runner.report("done", 1.0);
+    return out;
+  }
+
+  KnnOptions knn_options = options.knn;
+  knn_options.k = std::min<std::size_t>(knn_options.k, n - 1);
+  const KnnResult knn = runner.run(0, [&] { return all_knn(points, knn_options); });
+  LfsResult lfs = runner.run(1, [&] { return estimate_lfs(points, knn, options.lfs); });
+  out.diagnostics.lfs = lfs.diagnostics;
+  // Degenerate points have NaN φ; the graph wants φ >= 0 everywhere and gives φ = 0 no edges of its
+  // own (it may still be reached by a neighbour's ball, which is what makes sparse points usable).
+  std::vector<double> graph_phi(lfs.phi);
+  for (double& p : graph_phi)
+    if (!std::isfinite(p)) p = 0.0;
+  NeighbourhoodGraph graph = runner.run(2, [&] { return neighbourhood_graph(points, graph_phi, &knn, options.graph); });
+  out.diagnostics.graph = graph.diagnostics;
+
+  const std::vector<std::uint64_t> priorities = coordinate_priorities(points, options.seed);
+  HopStableOptions hop_options;
+  hop_options.hops = options.hops;
+  hop_options.seed = options.seed;
+  hop_options.priorities = priorities;
+  const SubsampleResult subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });
+  out.diagnostics.subsample = subsample.diagnostics;
+  out.diagnostics.sites = subsample.sites.size();
+
+  GraphVoronoiOptions voronoi_options;
+  voronoi_options.priorities = priorities;
+  const GraphVoronoi voronoi = runner.run(4, [&] { return graph_voronoi(graph.graph, subsample.sites, points, voronoi_options); });
+  out.diagnostics.voronoi = voronoi.diagnostics;
+
+  const SiteAdjacency adjacency =
+      runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
+  out.diagnostics.adjacency = adjacency.diagnostics;
+
+  const SiteMesh site_mesh =
+      runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
+  out.diagnostics.faces = site_mesh.diagnostics;
+  out.diagnostics.site_triangles = site_mesh.triangles.size();
+
+  ReconstructedMesh mesh =
+      runner.run(7, [&] { return reinsert_points(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert); });
+  out.diagnostics.reinsert = mesh.diagnostics;
+  out.orientable = mesh.orientable;
+
+  // Map working indices back to input indices.
+  out.mesh.triangles.resize(mesh.mesh.triangles.size());
+  for (std::size_t t = 0; t < mesh.mesh.triangles.size(); ++t) out.mesh.triangles[t] = kept[mesh.mesh.triangles[t]];
+  out.boundary_loops = std::move(mesh.boundary_loops);
+  for (auto& loop : out.boundary_loops)
+    for (index_t& v : loop) v = kept[v];
+  std::vector<std::uint8_t> used(n, 0);
+  for (index_t v : mesh.mesh.triangles) used[v] = 1;
+  for (std::size_t j = 0; j < n; ++j) {
+    const index_t i = kept[j];
+    out.phi[i] = lfs.phi[j];
+    for (std::size_t d = 0; d < 3; ++d) out.normals[3 * i + d] = lfs.normals[3 * j + d];
+    out.is_boundary[i] = lfs.is_boundary[j];
+    if (lfs.status[j] == CellStatus::degenerate) {
+      ++out.diagnostics.degenerate;
+      if (!used[j]) out.excluded.push_back(i);
+    }
+    if (!used[j]) ++out.diagnostics.unused;
+  }
+  out.diagnostics.unused += out.diagnostics.non_finite;
+  std::sort(out.excluded.begin(), out.excluded.end());
+  runner.report("done", 1.0);
+  return out;
+}
+
+}  // namespace lfsrecon

@@ -1,0 +1,7 @@
+// libFuzzer target: the OBJ point-cloud and mesh readers on arbitrary bytes (only lfsrecon::Error may escape).
+#include "fuzz_common.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  lfsrecon_fuzz::run(data, size, lfsrecon::PointCloudFormat::obj, true);
+  return 0;
+}
