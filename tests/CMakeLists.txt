@@ -1,5 +1,6 @@
 # One GoogleTest executable per tests/test_<stage>.cpp, mirroring the library's stages.
 find_package(GTest REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 include(GoogleTest)
 
 add_library(lfsrecon_test_helpers INTERFACE)
@@ -17,6 +18,14 @@ foreach(src ${LFSRECON_TEST_SOURCES})
     LFSRECON_CLI_PATH="$<$<TARGET_EXISTS:lfsrecon_cli>:$<TARGET_FILE:lfsrecon_cli>>")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
+
+# The CLI tests drive the built binary.
+if(TARGET lfsrecon_cli AND TARGET test_cli)
+  add_dependencies(test_cli lfsrecon_cli)
+  target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json)
+elseif(TARGET test_cli)
+  set_target_properties(test_cli PROPERTIES EXCLUDE_FROM_ALL ON)
+endif()
 
 # The installed package works for a downstream find_package(lfsrecon CONFIG REQUIRED) user.
 # Skipped in sanitizer builds: the consumer is built without sanitizer runtimes.

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <string>
@@ -108,6 +109,18 @@ std::string temp_dir() {
   }();
   return dir;
 }
+
+/// Removes this executable's scratch directory after the last test (never anything else).
+struct RemoveTempDir : ::testing::Environment {
+  void TearDown() override {
+    const std::string d = temp_dir();
+    if (d.rfind("/tmp/lfsrecon_test_io_read_", 0) == 0) {
+      std::error_code ec;
+      std::filesystem::remove_all(d, ec);
+    }
+  }
+};
+[[maybe_unused]] ::testing::Environment* const kRemoveTempDir = ::testing::AddGlobalTestEnvironment(new RemoveTempDir);
 
 std::string write_file(const std::string& name, const std::string& bytes) {
   const std::string path = temp_dir() + "/" + name;

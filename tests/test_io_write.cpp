@@ -12,6 +12,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <random>
@@ -35,6 +36,18 @@ std::string temp_dir() {
   }();
   return dir;
 }
+
+/// Removes this executable's scratch directory after the last test (never anything else).
+struct RemoveTempDir : ::testing::Environment {
+  void TearDown() override {
+    const std::string d = temp_dir();
+    if (d.rfind("/tmp/lfsrecon_test_io_write_", 0) == 0) {
+      std::error_code ec;
+      std::filesystem::remove_all(d, ec);
+    }
+  }
+};
+[[maybe_unused]] ::testing::Environment* const kRemoveTempDir = ::testing::AddGlobalTestEnvironment(new RemoveTempDir);
 
 std::string fresh_dir(const std::string& name) {
   const std::string d = temp_dir() + "/" + name;
