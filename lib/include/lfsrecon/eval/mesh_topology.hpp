@@ -2,7 +2,7 @@
 // loops, non-manifold edges and vertices, components, Euler characteristic, orientability, and
 // degenerate and duplicate faces. This is the "truth" every reconstruction is judged against.
 // Complexity: O(V + F) apart from per-vertex sorts of tiny fans (edge table by counting sort on
-// the smaller endpoint, no map per edge); about 0.3 s for a 1M-face mesh on 2 cores.
+// the smaller endpoint, no map per edge); about 0.1 s for a 1M-face mesh on 2 cores.
 // Thread-safety: a pure function of its input; parallel inside (the caller's TBB arena) and
 // bit-identical for any thread count.
 #pragma once
