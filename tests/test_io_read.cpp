@@ -621,3 +621,46 @@ TEST(PlyRead, StreamedLargeFilesMatchTheInMemoryReader) {
         }
       }
 }
+
+// Regression (fuzz_read_ply): the up-front size check counts list elements at their minimum size,
+// so a fixed-size element after a list element must be checked against the bytes that really
+// remain. Here the face list holds 3 indices (13 bytes, minimum 1) and the 2 vertices that follow
+// need 24 bytes, of which only 12 are present.
+TEST(PlyRead, FixedSizeElementAfterListsIsBoundsChecked) {
+  std::string bytes =
+      "ply\nformat binary_little_endian 1.0\nelement face 1\nproperty list uchar int vertex_indices\n"
+      "element vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+  bytes.push_back(3);
+  bytes.append(12, '\0');  // the three int indices
+  bytes.append(12, '\0');  // one vertex of the two announced
+  for (const bool as_mesh : {false, true}) {
+    const std::string msg = error_of([&] {
+      if (as_mesh)
+        read_mesh_from_memory(bytes, "list-then-fixed.ply", PointCloudFormat::ply);
+      else
+        read_point_cloud_from_memory(bytes, "list-then-fixed.ply", PointCloudFormat::ply);
+    }, ErrorCode::parse);
+    EXPECT_CONTAINS(msg, "list-then-fixed.ply");
+    EXPECT_CONTAINS(msg, "truncated");
+  }
+}
+
+// Every input the fuzzers ever found is kept in tests/fuzz/regressions/: each must give a value
+// or an lfsrecon::Error, never a crash (the sanitizer build runs this too).
+TEST(FuzzRegressions, EveryFindingIsHandled) {
+  const std::filesystem::path dir = std::filesystem::path(LFSRECON_SOURCE_DIR) / "tests" / "fuzz" / "regressions";
+  std::size_t files = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    ++files;
+    const std::string path = entry.path().string();
+    try {
+      (void)read_point_cloud(path);
+    } catch (const Error&) {
+    }
+    try {
+      (void)read_mesh(path);
+    } catch (const Error&) {
+    }
+  }
+  EXPECT_GE(files, 1u);
+}

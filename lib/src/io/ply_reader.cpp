@@ -322,8 +322,26 @@ const unsigned char* walk_record(const Element& e, std::uint64_t index, const un
   return p;
 }
 
+/// Fails unless the `e.count` fixed-size records of `e` fit between p and the end of the body.
+/// check_binary_size alone cannot promise it: it counts list elements at their minimum size, so
+/// after a list element the remaining bytes must be checked again (found by fuzz_read_ply).
+void require_fixed_records(const Element& e, const unsigned char* p, const BinaryBody& b) {
+  const std::uint64_t remaining = p <= b.end ? static_cast<std::uint64_t>(b.end - p) : 0;
+  std::uint64_t bytes = 0;
+  if (__builtin_mul_overflow(e.count, static_cast<std::uint64_t>(e.fixed_size), &bytes) || bytes > remaining) {
+    const std::uint64_t first_missing = e.fixed_size ? remaining / e.fixed_size : 0;
+    fail(ErrorCode::parse, b.name + ": " + shown(e.name) + " " + std::to_string(first_missing) +
+                               ": file truncated: the header announces " + std::to_string(e.count) + " " + plural_elem(e) +
+                               " elements of " + std::to_string(e.fixed_size) + " bytes, but only " +
+                               std::to_string(remaining) + " bytes of data remain");
+  }
+}
+
 const unsigned char* skip_element(const Element& e, const unsigned char* p, const BinaryBody& b) {
-  if (!e.has_lists) return p + e.count * e.fixed_size;  // fits: check_binary_size passed
+  if (!e.has_lists) {
+    require_fixed_records(e, p, b);
+    return p + e.count * e.fixed_size;
+  }
   for (std::uint64_t i = 0; i < e.count; ++i)
     p = walk_record(e, i, p, b, [](std::size_t, const unsigned char*) {},
                     [](std::size_t, std::uint64_t, const unsigned char*) {});
@@ -677,6 +695,7 @@ ReadResult read_ply_points(std::string_view bytes, const std::string& name, cons
   const unsigned char* p = b.begin;
   for (const Element& e : h.elements) {
     if (&e == &ve) {
+      if (!e.has_lists) require_fixed_records(e, p, b);
       decode_binary_vertices(e, L, p, b, r);
       // The vertex element was walked (lists) or has a fixed size checked above.
       if (e.has_lists) {
