@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "helpers/scratch_dir.hpp"
 #include "lfsrecon/io/point_cloud_io.hpp"
 
 namespace {
@@ -26,14 +27,7 @@ struct RunResult {
   std::string out, err;
 };
 
-fs::path scratch_dir() {
-  static const fs::path dir = [] {
-    fs::path d = fs::temp_directory_path() / ("lfsrecon_test_cli_" + std::to_string(::getpid()));
-    fs::create_directories(d);
-    return d;
-  }();
-  return dir;
-}
+fs::path scratch_dir() { return fs::path(lfsrecon_test::scratch_dir("test_cli")); }
 
 std::string slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "helpers/scratch_dir.hpp"
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/io/atomic_file.hpp"
 #include "lfsrecon/io/point_cloud_io.hpp"
@@ -28,26 +29,7 @@ using namespace lfsrecon;
 
 namespace {
 
-std::string temp_dir() {
-  static std::string dir = [] {
-    char tmpl[] = "/tmp/lfsrecon_test_io_write_XXXXXX";
-    const char* d = mkdtemp(tmpl);
-    return std::string(d ? d : "/tmp");
-  }();
-  return dir;
-}
-
-/// Removes this executable's scratch directory after the last test (never anything else).
-struct RemoveTempDir : ::testing::Environment {
-  void TearDown() override {
-    const std::string d = temp_dir();
-    if (d.rfind("/tmp/lfsrecon_test_io_write_", 0) == 0) {
-      std::error_code ec;
-      std::filesystem::remove_all(d, ec);
-    }
-  }
-};
-[[maybe_unused]] ::testing::Environment* const kRemoveTempDir = ::testing::AddGlobalTestEnvironment(new RemoveTempDir);
+std::string temp_dir() { return lfsrecon_test::scratch_dir("test_io_write"); }
 
 std::string fresh_dir(const std::string& name) {
   const std::string d = temp_dir() + "/" + name;
