@@ -132,7 +132,7 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   out.diagnostics.site_triangles = site_mesh.triangles.size();
 
   ReconstructedMesh mesh =
-      runner.run(7, [&] { return reinsert_points(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert); });
+      runner.run(7, [&] { return reinsert_points(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert, lfs.normals); });
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
 

@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <string>
 #include <tuple>
 
@@ -116,6 +117,40 @@ class FlipMesh {
     return dt / c;
   }
 
+  bool allow_fallback = false;  // last retry round: attach even where the mesh folds already
+  std::span<const float> N;  // PCA normals (3 per point, unoriented) or empty
+  Vec3 pca(index_t v) const { return Vec3(N[3 * v], N[3 * v + 1], N[3 * v + 2]); }
+  bool has_pca() const { return N.size() == 3 * P.size(); }
+
+  // Whether replacing (x, y) of (x, y, p) | (y, x, w) by (p, w) keeps one sheet (no fold, no
+  // overlap). With PCA normals: the quad must be convex in the tangent plane of their average
+  // (then the new triangles cannot overlap) and each new triangle within acos(kSheetCos) of the
+  // normals of its vertices; the triangles' own normals are not used because along a curved
+  // boundary the quads are slivers whose normals say nothing. Without: the new normals must agree
+  // with each other (fold_cos) and with the old pair.
+  bool flip_keeps_sheet(index_t x, index_t y, index_t p, index_t w, index_t t, index_t u) const {
+    const Vec3 n1 = (P[x] - P[p]).cross(P[w] - P[p]);  // (p, x, w)
+    const Vec3 n2 = (P[y] - P[w]).cross(P[p] - P[w]);  // (w, y, p)
+    const double l1 = n1.norm(), l2 = n2.norm();
+    if (!(l1 > 0 && l2 > 0)) return false;
+    if (!has_pca()) {
+      const Vec3 n_old = normal(t).normalized() + normal(u).normalized();
+      return n1.dot(n2) >= opt_.fold_cos * l1 * l2 && n1.dot(n_old) > 0 && n2.dot(n_old) > 0;
+    }
+    if (n1.dot(n2) <= 0) return false;
+    constexpr double kSheetCos = 0.5;
+    Vec3 n = pca(x);
+    for (const index_t v : {y, p, w}) n += pca(v).dot(n) < 0 ? -pca(v) : pca(v);
+    if (!(n.squaredNorm() > 0)) return false;
+    auto side = [&](index_t a, index_t b, index_t c) { return (P[b] - P[a]).cross(P[c] - P[a]).dot(n); };
+    if (!(side(p, w, x) * side(p, w, y) < 0) || !(side(x, y, p) * side(x, y, w) < 0)) return false;
+    for (const index_t v : {x, p, w})
+      if (std::fabs(n1.dot(pca(v))) < kSheetCos * l1 * pca(v).norm()) return false;
+    for (const index_t v : {y, p, w})
+      if (std::fabs(n2.dot(pca(v))) < kSheetCos * l2 * pca(v).norm()) return false;
+    return true;
+  }
+
   // Flips edge slot k of t if it is not locally Delaunay and the flip is allowed. Returns the two
   // new triangles through `out` (t, u) when flipped.
   bool try_flip(index_t t, int k, index_t& u_out) {
@@ -140,11 +175,7 @@ class FlipMesh {
       d.flip_cap_reached = true;
       return false;
     }
-    const Vec3 n_old = normal(t).normalized() + normal(u).normalized();
-    const Vec3 n1 = (P[x] - P[p]).cross(P[w] - P[p]);  // (p, x, w)
-    const Vec3 n2 = (P[y] - P[w]).cross(P[p] - P[w]);  // (w, y, p)
-    const double l1 = n1.norm(), l2 = n2.norm();
-    if (!(l1 > 0 && l2 > 0) || n1.dot(n2) < opt_.fold_cos * l1 * l2 || n1.dot(n_old) <= 0 || n2.dot(n_old) <= 0) {
+    if (!flip_keeps_sheet(x, y, p, w, t, u)) {
       ++d.flips_refused_fold;
       return false;
     }
@@ -203,6 +234,156 @@ class FlipMesh {
         }
       }
     }
+  }
+
+  // Repair of edges longer than the neighbourhood graph's reach. Every edge of a correct mesh
+  // joins two points of one sampling ball, so it is a graph edge; the insertions leave a few that
+  // are not, in slivers of nearly collinear points along a curved boundary, where the intrinsic
+  // flip's fold test (made with the slivers' own, unreliable, normals) refuses to flip. Here an
+  // interior non-graph edge (x, y) of the quad (x, y, p) | (y, x, w) is replaced by (p, w) when
+  // that is a graph edge and the quad is convex in the tangent plane of the points' PCA normals
+  // (so the two new triangles cannot overlap), with both new triangles within 60 degrees of the
+  // normals of their vertices. Each flip removes one non-graph edge, so the pass ends. O(b) for b
+  // non-graph edges (their count, not n).
+  std::size_t repair_long_edges(const CsrGraph& graph, std::span<const float> normals) {
+    if (normals.size() != 3 * P.size()) return 0;
+    auto is_graph_edge = [&](index_t a, index_t b) {
+      const auto row = graph.neighbours_of(a);
+      return std::binary_search(row.begin(), row.end(), b);
+    };
+    auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
+    std::vector<std::pair<index_t, int>> queue;
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] != invalid_index && A[t][k] > t && !is_graph_edge(T[t][k], T[t][(k + 1) % 3]))
+          queue.emplace_back(static_cast<index_t>(t), k);
+    std::size_t flips = 0;
+    for (std::size_t q = 0; q < queue.size(); ++q) {
+      const auto [t, k] = queue[q];
+      const index_t u = A[t][k];
+      if (u == invalid_index) continue;
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
+      if (is_graph_edge(x, y)) continue;
+      const int ku = slot_of_edge(u, x, y);
+      if (ku < 0 || T[u][ku] == x) continue;  // orientation seam: leave it
+      const index_t w = T[u][(ku + 2) % 3];
+      if (w == p || !is_graph_edge(p, w) || has_edge(p, w)) continue;
+      Vec3 n = nrm(x);
+      for (const index_t v : {y, p, w}) n += nrm(v).dot(n) < 0 ? -nrm(v) : nrm(v);
+      if (!(n.norm() > 0)) continue;
+      n.normalize();
+      // Convex quad in the plane normal to n: x, y on opposite sides of p-w and p, w of x-y.
+      auto side = [&](index_t a, index_t b, index_t c) { return (P[b] - P[a]).cross(P[c] - P[a]).dot(n); };
+      if (!(side(p, w, x) * side(p, w, y) < 0) || !(side(x, y, p) * side(x, y, w) < 0)) continue;
+      const Triangle t1{p, x, w}, t2{w, y, p};
+      bool ok = true;
+      for (const Triangle& tr : {t1, t2}) {
+        const Vec3 tn = (P[tr[1]] - P[tr[0]]).cross(P[tr[2]] - P[tr[0]]);
+        const double len = tn.norm();
+        if (!(len > 0)) ok = false;
+        for (const index_t v : tr) ok = ok && std::fabs(tn.dot(nrm(v))) >= 0.5 * len * nrm(v).norm();
+      }
+      if (!ok) continue;
+      const index_t a_yp = A[t][(k + 1) % 3], a_px = A[t][(k + 2) % 3];
+      const index_t a_xw = A[u][(ku + 1) % 3], a_wy = A[u][(ku + 2) % 3];
+      T[t] = t1;
+      A[t] = {a_px, a_xw, u};
+      T[u] = t2;
+      A[u] = {a_wy, a_yp, t};
+      relink(a_xw, x, w, u, t);
+      relink(a_yp, y, p, t, u);
+      vt[x] = t;
+      vt[p] = t;
+      vt[w] = t;
+      vt[y] = u;
+      ++flips;
+      // The quad's outer edges may now be flippable.
+      for (int e = 0; e < 3; ++e) {
+        queue.emplace_back(t, e);
+        queue.emplace_back(u, e);
+      }
+    }
+    return flips;
+  }
+
+  // Boundary carving after the insertions. Attachments and splits near the boundary leave two
+  // kinds of wrong boundary triangles: chords across a concave stretch of the boundary (the
+  // annulus' inner circle: the chord lies in the hole, the boundary samples sit inside its fan),
+  // and slivers folded against the boundary. Both have a boundary edge that is either long - more
+  // than kPeelLength times the mean interior edge length at its ends - or the long side of a
+  // sliver whose apex angle exceeds `peel_angle`. (The graph's reach c·max φ is no test here: φ is
+  // cut near the boundary, and true boundary edges are often longer than it.) Such a triangle is
+  // removed, which makes its apex a boundary vertex and exposes its two other edges, tested in
+  // turn. The apex must be an interior vertex (else its link would split: a pinch) and the
+  // triangle must have exactly one boundary edge (else a vertex could lose its last triangle), so
+  // a peel keeps the mesh manifold, every vertex used, χ and the boundary loops unchanged
+  // (V same, E - 1, F - 1). Longest boundary edge first, ties by triangle and slot:
+  // deterministic. O(B log B) for B candidate edges.
+  std::vector<std::uint8_t> alive;
+  std::size_t peel(double peel_cos) {
+    alive.assign(T.size(), 1);
+    std::vector<std::uint8_t> on_boundary(P.size(), 0);
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] == invalid_index) on_boundary[T[t][k]] = on_boundary[T[t][(k + 1) % 3]] = 1;
+    // Local scale: mean length of each vertex's interior edges (boundary chords excluded).
+    constexpr double kPeelLength = 2.0;
+    std::vector<double> scale(P.size(), 0.0);
+    std::vector<std::uint32_t> cnt(P.size(), 0);
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] != invalid_index) {
+          const index_t a = T[t][k], b = T[t][(k + 1) % 3];
+          const double l = (P[a] - P[b]).norm();
+          scale[a] += l, scale[b] += l, ++cnt[a], ++cnt[b];
+        }
+    for (std::size_t v = 0; v < P.size(); ++v) scale[v] = cnt[v] ? scale[v] / cnt[v] : std::numeric_limits<double>::infinity();
+    struct Cand {
+      double len2;
+      index_t t;
+      int k;
+      bool operator<(const Cand& o) const { return std::tie(len2, o.t, o.k) < std::tie(o.len2, t, k); }
+    };
+    std::vector<Cand> heap;
+    auto consider = [&](index_t t, int k) {
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3];
+      heap.push_back({(P[x] - P[y]).squaredNorm(), t, k});
+      std::push_heap(heap.begin(), heap.end());
+    };
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] == invalid_index) consider(static_cast<index_t>(t), k);
+    std::size_t peeled = 0;
+    while (!heap.empty()) {
+      std::pop_heap(heap.begin(), heap.end());
+      const Cand c = heap.back();
+      heap.pop_back();
+      const index_t t = c.t;
+      const int k = c.k;
+      if (!alive[t] || A[t][k] != invalid_index) continue;
+      if (A[t][(k + 1) % 3] == invalid_index || A[t][(k + 2) % 3] == invalid_index) continue;
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3], z = T[t][(k + 2) % 3];
+      if (on_boundary[z]) continue;
+      const Vec3 ex = P[x] - P[z], ey = P[y] - P[z];
+      const double cos_z = ex.dot(ey) / std::sqrt(ex.squaredNorm() * ey.squaredNorm());
+      const double lim = kPeelLength * std::max(scale[x], scale[y]);
+      const bool too_long = c.len2 > lim * lim;
+      if (!too_long && !(cos_z < peel_cos)) continue;
+      // Remove t: its neighbours across (y, z) and (z, x) get a boundary edge there.
+      const index_t uyz = A[t][(k + 1) % 3], uzx = A[t][(k + 2) % 3];
+      relink(uyz, y, z, t, invalid_index);
+      relink(uzx, z, x, t, invalid_index);
+      alive[t] = 0;
+      A[t] = {invalid_index, invalid_index, invalid_index};
+      vt[x] = uzx;
+      vt[y] = uyz;
+      vt[z] = uyz;
+      on_boundary[z] = 1;
+      ++peeled;
+      consider(uyz, slot_of_edge(uyz, y, z));
+      consider(uzx, slot_of_edge(uzx, z, x));
+    }
+    return peeled;
   }
 
   // --- insertion primitives ---
@@ -264,19 +445,159 @@ class FlipMesh {
     ++d.edge_splits;
   }
 
-  bool attach(index_t t, int k, index_t p, std::vector<index_t>& stack) {
-    const index_t x = T[t][k], y = T[t][(k + 1) % 3];
-    const Vec3 nt = normal(t);
-    const Vec3 nn = (P[x] - P[y]).cross(P[p] - P[y]);  // (y, x, p)
-    if (!(nn.norm() > 0) || nn.dot(nt) < opt_.attach_cos * nn.norm() * nt.norm()) return false;
+  static double angle_at(const Vec3& apex, const Vec3& a, const Vec3& b) {
+    const Vec3 u = a - apex, v = b - apex;
+    return std::atan2(u.cross(v).norm(), u.dot(v));
+  }
+
+  // Rotates around v from the boundary edge in slot k of t (v one of its ends) across interior
+  // edges to v's other boundary edge (t_end, k_end), summing the angles at v: the part of the
+  // full turn 2π the mesh already covers around v. False if the fan does not end (v interior,
+  // or the guard trips).
+  bool boundary_fan(index_t t, int k, index_t v, double& angle_sum, index_t& t_end, int& k_end) const {
+    angle_sum = 0;
+    index_t cur = t;
+    index_t came = T[t][k] == v ? T[t][(k + 1) % 3] : T[t][k];
+    for (std::size_t guard = 0; guard < 1024; ++guard) {
+      const int kv = slot_of_vertex(T[cur], v);
+      if (kv < 0) return false;
+      const index_t a = T[cur][(kv + 1) % 3], b = T[cur][(kv + 2) % 3];
+      angle_sum += angle_at(P[v], P[a], P[b]);
+      const index_t leave = a == came ? b : a;
+      const int e = slot_of_edge(cur, v, leave);
+      const index_t u = A[cur][e];
+      if (u == invalid_index) {
+        t_end = cur;
+        k_end = e;
+        return guard > 0 || e != k;
+      }
+      came = leave;
+      cur = u;
+    }
+    return false;
+  }
+
+  // p lies beyond a boundary edge. Candidates: that edge and the two boundary edges on either
+  // side of it. A candidate (a, b) of triangle t takes p when p is beyond it in t's plane, the new
+  // triangle (b, a, p) does not fold against t (attach_cos), and it fits into the free angle at a
+  // and at b: the angles the mesh already covers there plus the new one stay below 2π, else the
+  // new triangle would overlap the mesh (the fold-over flaps seen at a curved rim). Among valid
+  // candidates the one seen from p under the widest angle wins (the Delaunay-like choice; ties by
+  // order). Afterwards a crack left at a or b (free angle below `kEarAngle`) is closed by an ear
+  // triangle to the next boundary vertex, when that pair is a neighbourhood-graph edge.
+  bool attach(index_t t0, int k0, index_t p, std::vector<index_t>& stack, const CsrGraph& graph) {
+    constexpr double kTwoPi = 2 * std::numbers::pi, kMargin = 0.05;
+    std::array<std::pair<index_t, int>, 5> cand{};
+    std::size_t nc = 0;
+    cand[nc++] = {t0, k0};
+    for (int side = 0; side < 2; ++side) {
+      index_t t = t0;
+      int k = k0;
+      index_t v = side == 0 ? T[t0][(k0 + 1) % 3] : T[t0][k0];
+      for (int step = 0; step < 2; ++step) {
+        double sum = 0;
+        index_t te = invalid_index;
+        int ke = -1;
+        if (!boundary_fan(t, k, v, sum, te, ke)) break;
+        t = te;
+        k = ke;
+        cand[nc++] = {t, k};
+        v = T[t][k] == v ? T[t][(k + 1) % 3] : T[t][k];
+      }
+    }
+    double best_score = -1;
+    index_t bt = invalid_index;
+    int bk = -1;
+    for (std::size_t i = 0; i < nc; ++i) {
+      const auto [t, k] = cand[i];
+      bool dup = false;
+      for (std::size_t j = 0; j < i; ++j) dup |= cand[j] == cand[i];
+      if (dup) continue;
+      const index_t a = T[t][k], b = T[t][(k + 1) % 3];
+      if (a == p || b == p) continue;
+      const Vec3 nt = normal(t);
+      if (!(((P[b] - P[a]).cross(P[p] - P[a])).dot(nt) < 0)) continue;  // p not beyond (a, b)
+      const Vec3 nn = (P[a] - P[b]).cross(P[p] - P[b]);                  // (b, a, p)
+      if (!(nn.norm() > 0)) continue;
+      if (has_pca()) {
+        bool ok = true;
+        for (const index_t v : {a, b, p}) ok = ok && std::fabs(nn.dot(pca(v))) >= 0.5 * nn.norm() * pca(v).norm();
+        if (!ok) continue;
+      } else if (nn.dot(nt) < opt_.attach_cos * nn.norm() * nt.norm()) {
+        continue;
+      }
+      double sa = 0, sb = 0;
+      index_t te = invalid_index;
+      int ke = -1;
+      if (!boundary_fan(t, k, a, sa, te, ke) || !boundary_fan(t, k, b, sb, te, ke)) continue;
+      if (sa + angle_at(P[a], P[b], P[p]) > kTwoPi - kMargin || sb + angle_at(P[b], P[a], P[p]) > kTwoPi - kMargin) continue;
+      const double score = angle_at(P[p], P[a], P[b]);
+      if (score > best_score) best_score = score, bt = t, bk = k;
+    }
+    if (bt == invalid_index) {
+      if (!allow_fallback) return false;
+      // No candidate fits the free angles: the mesh folds here already (a coarse site mesh can),
+      // and refusing would leave p out for good. Fall back to the edge the walk found.
+      const auto [t, k] = cand[0];
+      const index_t a = T[t][k], b = T[t][(k + 1) % 3];
+      const Vec3 nt = normal(t), nn = (P[a] - P[b]).cross(P[p] - P[b]);
+      if (a == p || b == p || !(nn.norm() > 0) || nn.dot(nt) < opt_.attach_cos * nn.norm() * nt.norm()) return false;
+      bt = t, bk = k;
+      ++d.attach_fallbacks;
+    }
+    const index_t x = T[bt][bk], y = T[bt][(bk + 1) % 3];
     const index_t n = static_cast<index_t>(T.size());
     T.push_back({y, x, p});
-    A.push_back({t, invalid_index, invalid_index});
-    A[t][k] = n;
+    A.push_back({bt, invalid_index, invalid_index});
+    A[bt][bk] = n;
     vt[p] = n;
     stack.push_back(n);
     ++d.boundary_attachments;
+    close_ear(n, 1, x, stack, graph);  // edge (x, p) of the new triangle, at x
+    close_ear(n, 2, y, stack, graph);  // edge (p, y), at y
     return true;
+  }
+
+  // Boundary edge slot k of triangle t, vertex v one of its ends: if the free angle at v is below
+  // kEarAngle, adds the triangle joining the edge's far end and the far end of v's other boundary
+  // edge (orientation taken from both neighbours; skipped across a non-orientable seam).
+  void close_ear(index_t t, int k, index_t v, std::vector<index_t>& stack, const CsrGraph& graph) {
+    constexpr double kEarAngle = std::numbers::pi / 3;
+    if (A[t][k] != invalid_index) return;
+    double sum = 0;
+    index_t te = invalid_index;
+    int ke = -1;
+    if (!boundary_fan(t, k, v, sum, te, ke) || te == t) return;
+    if (2 * std::numbers::pi - sum >= kEarAngle) return;
+    const bool out_of_v = T[t][k] == v;  // edge (v -> q) in t
+    const index_t q = out_of_v ? T[t][(k + 1) % 3] : T[t][k];
+    const bool w_into_v = T[te][(ke + 1) % 3] == v;
+    const index_t w = w_into_v ? T[te][ke] : T[te][(ke + 1) % 3];
+    if (out_of_v != w_into_v || w == q) return;  // seam, or a triangle hole of 3 edges (leave it)
+    const auto row = graph.neighbours_of(q);
+    if (!std::binary_search(row.begin(), row.end(), w)) return;
+    if (has_edge(q, w)) return;
+    // t has v -> q, te has w -> v: the ear is (q, v, w) with q -> v, v -> w, w -> q; if the
+    // orientations are the other way round, (w, v, q).
+    const Triangle ear = out_of_v ? Triangle{q, v, w} : Triangle{w, v, q};
+    const Vec3 ne = (P[ear[1]] - P[ear[0]]).cross(P[ear[2]] - P[ear[0]]);
+    if (!(ne.norm() > 0)) return;
+    if (has_pca()) {
+      for (const index_t x : ear)
+        if (std::fabs(ne.dot(pca(x))) < 0.5 * ne.norm() * pca(x).norm()) return;
+    } else {
+      const Vec3 n1 = normal(t), n2 = normal(te);
+      if (ne.dot(n1) < 0.5 * ne.norm() * n1.norm() || ne.dot(n2) < 0.5 * ne.norm() * n2.norm()) return;
+    }
+    const index_t n = static_cast<index_t>(T.size());
+    T.push_back(ear);
+    // Slots: out_of_v: (q,v)=t, (v,w)=te, (w,q)=open; else (w,v)=te, (v,q)=t, (q,w)=open.
+    A.push_back(out_of_v ? std::array<index_t, 3>{t, te, invalid_index} : std::array<index_t, 3>{te, t, invalid_index});
+    A[t][k] = n;
+    A[te][ke] = n;
+    vt[v] = n;
+    stack.push_back(n);
+    ++d.ears_closed;
   }
 
   enum class Located { inside, outside, failed };
@@ -445,7 +766,7 @@ class FlipMesh {
   std::size_t walk_failures = 0, attach_refusals = 0, clamped = 0, vertex_hits = 0;
 
   enum class Insert { ok, duplicate, failed };
-  Insert insert(index_t p, index_t start, std::vector<index_t>& stack) {
+  Insert insert(index_t p, index_t start, std::vector<index_t>& stack, const CsrGraph& graph) {
     index_t t = invalid_index;
     std::array<double, 3> bary{};
     int k = -1;
@@ -457,7 +778,7 @@ class FlipMesh {
       return Insert::failed;
     }
     if (where == Located::outside) {
-      if (!attach(t, k, p, stack)) {
+      if (!attach(t, k, p, stack, graph)) {
         ++attach_refusals;
         return Insert::failed;
       }
@@ -525,7 +846,7 @@ std::size_t delaunay_flip_pass(const PointView& points, std::vector<Triangle>& t
 
 ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
                                   std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
-                                  const ReinsertOptions& options) {
+                                  const ReinsertOptions& options, std::span<const float> normals) {
   const std::size_t n = points.size();
   if (graph.vertex_count() != n || owner.size() != n || hop.size() != n)
     throw Error(ErrorCode::invalid_argument, "reinsert_points: graph, owner and hop must have one entry per point (" +
@@ -536,6 +857,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
         throw Error(ErrorCode::invalid_argument, "reinsert_points: site triangle " + std::to_string(t) + " has an index >= n");
 
   FlipMesh mesh(copy_points(points), options);
+  if (normals.size() == 3 * n) mesh.N = normals;
   mesh.build(site_mesh.triangles);
   mesh.flip_cap = 64 * n + 4096;
   if (options.delaunay_passes) mesh.global_pass();
@@ -595,7 +917,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
         fail.push_back(p);
         continue;
       }
-      switch (mesh.insert(p, t0, stack)) {
+      switch (mesh.insert(p, t0, stack, graph)) {
         case FlipMesh::Insert::ok: ++mesh.d.inserted; break;
         case FlipMesh::Insert::duplicate: ++mesh.d.duplicates; break;
         case FlipMesh::Insert::failed: fail.push_back(p); break;
@@ -603,7 +925,8 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     }
   };
   run(order, failed);
-  for (int retry = 0; retry < 2 && !failed.empty(); ++retry) {
+  for (int retry = 0; retry < 3 && !failed.empty(); ++retry) {
+    mesh.allow_fallback = retry == 2;
     std::vector<index_t> again;
     run(failed, again);
     failed.swap(again);
@@ -614,6 +937,15 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   mesh.d.clamped_locations = mesh.clamped;
   mesh.d.vertex_hits = mesh.vertex_hits;
   if (options.delaunay_passes) mesh.global_pass();
+  mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals);
+  mesh.d.peeled = options.peel_boundary ? mesh.peel(std::cos(options.peel_angle_degrees * std::numbers::pi / 180.0)) : 0;
+  if (!mesh.alive.empty()) {
+    std::size_t w = 0;
+    for (std::size_t t = 0; t < mesh.T.size(); ++t)
+      if (mesh.alive[t]) mesh.T[w++] = mesh.T[t];
+    mesh.T.resize(w);
+    mesh.build(std::vector<Triangle>(mesh.T));
+  }
 
   ReconstructedMesh out;
   out.diagnostics = mesh.d;

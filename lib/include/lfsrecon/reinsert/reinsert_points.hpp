@@ -8,8 +8,11 @@
 // a Möbius strip). Then:
 //   * inside: split the triangle into 3, or the edge into 2 (+2) when a coordinate is within a
 //     relative tolerance of 0 (keeps zero-area triangles out on lattices);
-//   * beyond a boundary edge: a new boundary triangle on that edge (grows the mesh to the true
-//     boundary: the site mesh stops short of it);
+//   * beyond a boundary edge: a new boundary triangle (grows the mesh to the true boundary: the
+//     site mesh stops short of it), on the edge near the walk's exit that p sees under the widest
+//     angle among those where the triangle fits into the free angle at both ends (no overlap) and
+//     agrees with the PCA normals; a crack left at a boundary vertex (free angle < 60 degrees) is
+//     closed by an ear along a graph edge;
 //   * on an existing vertex (exact duplicate): skipped, counted; p above a vertex of the coarse mesh
 //     (its projection misses every adjacent triangle, the normal cone of a convex vertex): the
 //     adjacent triangle with the largest smallest barycentric coordinate takes it.
@@ -19,13 +22,19 @@
 // surface (new normals at more than 120 degrees to each other or against the old pair). On a
 // non-orientable mesh an edge on the orientation seam is flipped after reversing one triangle
 // (moving the seam). A global flip pass runs on the site mesh
-// first and on the final mesh last, so a planar sample gives its Delaunay triangulation.
+// first and on the final mesh last, so a planar sample gives its Delaunay triangulation. With the
+// PCA normals the fold test is theirs (convex quad in their tangent plane, new triangles within
+// 60 degrees of them), not the triangles' own normals, which near a curved boundary belong to
+// slivers. Then edges that are no graph edge are flipped away where a single flip can, and the
+// boundary is carved: boundary triangles with a long boundary edge (chords over concave stretches)
+// or a flat apex are peeled while that keeps the mesh manifold and every point used.
 // Splits, attachments and flips keep the mesh an oriented manifold (the orientation of the site
 // mesh is inherited), the Euler characteristic and the number of boundary loops unchanged.
 //
 // Order: points sorted by (owner, hop, index) - region by region, centre out. Sequential and
 // deterministic [the region-parallel variant of pipeline.md §2.7 is not implemented]; points whose
-// walk fails are retried after the others (twice).
+// walk fails are retried after the others (three rounds; the last may attach where the mesh
+// already folds rather than leave the point out).
 // Complexity: O(n) expected (O(1) walk and flips per point; the order is two counting sorts).
 // Memory: positions copy + 3 index triples per triangle + one triangle per vertex.
 // Thread-safety: reentrant; sequential.
@@ -52,6 +61,11 @@ struct ReinsertOptions {
   double attach_cos = -0.5;
   std::size_t max_walk = 512;       ///< triangles visited by one location walk
   bool delaunay_passes = true;      ///< global flip pass before and after the insertions
+  /// Boundary carving after the insertions (see reinsert_points.cpp): a boundary triangle whose
+  /// boundary edge is over twice the local edge length, or whose apex angle exceeds
+  /// peel_angle_degrees, is removed when that keeps the mesh manifold.
+  bool peel_boundary = true;
+  double peel_angle_degrees = 150.0;
 };
 
 struct ReinsertDiagnostics {
@@ -70,6 +84,10 @@ struct ReinsertDiagnostics {
   std::size_t flips_refused_existing = 0;
   std::size_t flips_refused_fold = 0;
   std::size_t seam_moves = 0;          ///< Möbius-type seam moved to flip an edge on it (non-orientable only)
+  std::size_t long_edge_flips = 0;     ///< non-graph edges flipped away (needs the PCA normals)
+  std::size_t attach_fallbacks = 0;    ///< attachments where no edge fit the free angles (the mesh folded already)
+  std::size_t ears_closed = 0;         ///< cracks at a boundary vertex closed by an ear triangle
+  std::size_t peeled = 0;              ///< boundary triangles carved away after the insertions
   bool flip_cap_reached = false;       ///< safety cap on flips hit (mesh still valid, maybe not Delaunay)
 };
 
@@ -86,7 +104,7 @@ struct ReconstructedMesh {
 /// with an infinite hop).
 ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
                                   std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
-                                  const ReinsertOptions& options = {});
+                                  const ReinsertOptions& options = {}, std::span<const float> normals = {});
 
 /// Global intrinsic-Delaunay flip pass on an oriented manifold triangle list (same flip rule as
 /// above). Returns the number of flips. Exposed for tests and tools.
