@@ -123,20 +123,24 @@ class FlipMesh {
   bool has_pca() const { return N.size() == 3 * P.size(); }
 
   // Whether replacing (x, y) of (x, y, p) | (y, x, w) by (p, w) keeps one sheet (no fold, no
-  // overlap). With PCA normals: the quad must be convex in the tangent plane of their average
-  // (then the new triangles cannot overlap) and each new triangle within acos(kSheetCos) of the
-  // normals of its vertices; the triangles' own normals are not used because along a curved
-  // boundary the quads are slivers whose normals say nothing. Without: the new normals must agree
-  // with each other (fold_cos) and with the old pair.
+  // overlap). Inside the mesh: the new normals must agree with each other (fold_cos) and with the
+  // old pair. On a quad next to the boundary, with PCA normals: the quad must be convex in the
+  // tangent plane of their average (then the new triangles cannot overlap) and each new triangle
+  // within acos(kSheetCos) of the normals of its vertices; the triangles' own normals are not used
+  // there because along a curved boundary the quads are slivers whose normals say nothing. (The
+  // PCA test everywhere refuses good flips of the large quads of a coarse curved mesh: torus
+  // mesh -> surface error 0.05 -> 0.96 spacing; measured.)
   bool flip_keeps_sheet(index_t x, index_t y, index_t p, index_t w, index_t t, index_t u) const {
     const Vec3 n1 = (P[x] - P[p]).cross(P[w] - P[p]);  // (p, x, w)
     const Vec3 n2 = (P[y] - P[w]).cross(P[p] - P[w]);  // (w, y, p)
     const double l1 = n1.norm(), l2 = n2.norm();
     if (!(l1 > 0 && l2 > 0)) return false;
-    if (!has_pca()) {
-      const Vec3 n_old = normal(t).normalized() + normal(u).normalized();
-      return n1.dot(n2) >= opt_.fold_cos * l1 * l2 && n1.dot(n_old) > 0 && n2.dot(n_old) > 0;
-    }
+    const Vec3 n_old = normal(t).normalized() + normal(u).normalized();
+    const bool old_ok = n1.dot(n2) >= opt_.fold_cos * l1 * l2 && n1.dot(n_old) > 0 && n2.dot(n_old) > 0;
+    if (!has_pca()) return old_ok;
+    bool near_boundary = false;
+    for (int e = 0; e < 3; ++e) near_boundary = near_boundary || A[t][e] == invalid_index || A[u][e] == invalid_index;
+    if (!near_boundary) return old_ok;
     if (n1.dot(n2) <= 0) return false;
     constexpr double kSheetCos = 0.5;
     Vec3 n = pca(x);
@@ -857,7 +861,6 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
         throw Error(ErrorCode::invalid_argument, "reinsert_points: site triangle " + std::to_string(t) + " has an index >= n");
 
   FlipMesh mesh(copy_points(points), options);
-  if (normals.size() == 3 * n) mesh.N = normals;
   mesh.build(site_mesh.triangles);
   mesh.flip_cap = 64 * n + 4096;
   if (options.delaunay_passes) mesh.global_pass();
@@ -891,6 +894,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     for (const index_t v : tmp) order[count[owner[v]]++] = v;
   }
 
+  if (normals.size() == 3 * n) mesh.N = normals;
   std::vector<index_t> stack;
   std::vector<index_t> failed;
   auto start_of = [&](index_t p) -> index_t {

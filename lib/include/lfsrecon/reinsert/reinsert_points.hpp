@@ -22,10 +22,10 @@
 // surface (new normals at more than 120 degrees to each other or against the old pair). On a
 // non-orientable mesh an edge on the orientation seam is flipped after reversing one triangle
 // (moving the seam). A global flip pass runs on the site mesh
-// first and on the final mesh last, so a planar sample gives its Delaunay triangulation. With the
-// PCA normals the fold test is theirs (convex quad in their tangent plane, new triangles within
-// 60 degrees of them), not the triangles' own normals, which near a curved boundary belong to
-// slivers. Then edges that are no graph edge are flipped away where a single flip can, and the
+// first and on the final mesh last, so a planar sample gives its Delaunay triangulation. Given the
+// PCA normals, the fold test of a quad next to the boundary is theirs (convex quad in their
+// tangent plane, new triangles within 60 degrees of them), not the triangles' own normals, which
+// there belong to slivers. Then edges that are no graph edge are flipped away where a single flip can, and the
 // boundary is carved: boundary triangles with a long boundary edge (chords over concave stretches)
 // or a flat apex are peeled while that keeps the mesh manifold and every point used.
 // Splits, attachments and flips keep the mesh an oriented manifold (the orientation of the site
