@@ -8,6 +8,7 @@
 #include <limits>
 #include <numeric>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -213,6 +214,70 @@ TEST(NeighbourhoodGraph, FewLargeBallsAgreeWithBruteForce) {
     expect_same_graph(got.graph, brute_graph(xyz, phi, 2.5, rule, &knn));
   }
   EXPECT_GT(neighbourhood_graph(PointView(xyz.data(), n), phi, &knn).graph.degree(400), 30U);
+}
+
+// Above kGridMin points the rows are processed in Morton order and the balls the rows cannot hold
+// are answered by the Morton grid: short rows (k = 8) make both paths and the one-sided pairs
+// (extras) frequent. Checked for every rule, without rows, and for 1, 2 and 8 threads.
+TEST(NeighbourhoodGraph, GridPathEqualsBruteForce) {
+  const std::size_t n = 5000;
+  const auto xyz = sphere_points(n, 61);
+  const auto phi = varying_phi(n, 0.6 * std::sqrt(4.0 * M_PI / static_cast<double>(n)), 62, true);
+  const KnnResult knn = brute_knn(xyz, 8);
+  const PointView pv(xyz.data(), n);
+  for (const EdgeRule rule : {EdgeRule::max, EdgeRule::min, EdgeRule::mutual}) {
+    const CsrGraph want = brute_graph(xyz, phi, 2.5, rule, &knn);
+    for (const int threads : {1, 2, 8}) {
+      tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+      const auto got = neighbourhood_graph(pv, phi, &knn, {2.5, rule});
+      expect_same_graph(got.graph, want);
+      EXPECT_GT(got.diagnostics.queries_from_tree, 16U);  // the grid, not the scan, answered them
+      EXPECT_GT(got.diagnostics.queries_from_knn, 16U);
+    }
+  }
+  const auto tree_only = neighbourhood_graph(pv, phi, nullptr, {2.5, EdgeRule::max});
+  expect_same_graph(tree_only.graph, brute_graph(xyz, phi, 2.5, EdgeRule::max, nullptr));
+}
+
+// Coordinates far from the origin relative to the radii (as in projected survey data): the grid's
+// cell ranges must still hold every point of a ball despite the rounding of x -/+ r.
+TEST(NeighbourhoodGraph, FarFromOriginEqualsBruteForce) {
+  const std::size_t n = 5000;
+  auto xyz = planar_points(n, 91);
+  for (std::size_t i = 0; i < xyz.size(); ++i) xyz[i] = xyz[i] + (i % 3 == 2 ? -3.0e5 : 2.5e5);
+  const auto phi = varying_phi(n, 0.6 / std::sqrt(static_cast<double>(n)), 92, false);
+  const KnnResult knn = brute_knn(xyz, 8);
+  const PointView pv(xyz.data(), n);
+  const auto got = neighbourhood_graph(pv, phi, &knn, {2.5, EdgeRule::max});
+  EXPECT_GT(got.diagnostics.queries_from_tree, 16U);
+  expect_same_graph(got.graph, brute_graph(xyz, phi, 2.5, EdgeRule::max, &knn));
+  expect_same_graph(neighbourhood_graph(pv, phi, nullptr, {2.5, EdgeRule::max}).graph, got.graph);
+}
+
+// The graph relies on the kNN distances only as a shortcut ("closer than the last entry, hence in
+// the row") and checks them against the points: wrong distances must not change the graph.
+TEST(NeighbourhoodGraph, WrongKnnDistancesDoNotChangeTheGraph) {
+  const std::size_t n = 5000;
+  const auto xyz = planar_points(n, 71);
+  const auto phi = varying_phi(n, 0.6 / std::sqrt(static_cast<double>(n)), 72, false);
+  KnnResult knn = brute_knn(xyz, 10);
+  for (double& d : knn.dist2) d *= 4.0;  // every "reach" too far: a trusted shortcut would drop extras
+  const auto got = neighbourhood_graph(PointView(xyz.data(), n), phi, &knn, {2.5, EdgeRule::max});
+  expect_same_graph(got.graph, brute_graph(xyz, phi, 2.5, EdgeRule::max, &knn));
+}
+
+TEST(NeighbourhoodGraph, RejectsKnnRowRepeatingAPoint) {
+  const auto xyz = planar_points(50, 81);
+  KnnResult knn = brute_knn(xyz, 4);
+  knn.indices[3 * 4 + 1] = knn.indices[3 * 4 + 0];
+  const std::vector<double> phi(50, 10.0);  // every candidate accepted
+  try {
+    neighbourhood_graph(PointView(xyz.data(), 50), phi, &knn);
+    ADD_FAILURE() << "no exception";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::invalid_argument);
+    EXPECT_NE(std::string(e.what()).find("row 3"), std::string::npos) << e.what();
+  }
 }
 
 TEST(NeighbourhoodGraph, RulesAreNestedAndDiffer) {

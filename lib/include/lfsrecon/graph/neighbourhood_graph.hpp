@@ -9,21 +9,30 @@
 // r = c * phi(s) in double. So an edge at distance exactly c*phi is kept, and the answer does not
 // depend on which search structure produced the candidate.
 //
-// Algorithm: one ball query of radius c*phi(s) per sample. When a KnnResult is given and the
-// k-th neighbour of s lies strictly farther than c*phi(s) (or the row is padded, i.e. holds all
-// n-1 other points), the row already contains the whole ball and no search is run; "strictly"
-// matters: with k-th distance == radius, tied points beyond the row may belong to the ball. The
-// remaining balls are answered by a nanoflann kd-tree (built only if more than 16 balls need it,
-// overlapping the kNN-row pass; fewer are linear scans), searched with a slightly inflated radius
-// and every candidate re-decided with the exact formula above. out(s) = ball(s) filtered by the
-// rule's symmetric condition; the max rule then adds the transposed pairs with
-// r(s) < |st| <= r(t) (none when phi is constant, and then out() is the graph as is). Assembly is
-// count-then-fill into prefix-sum positions with each row sorted, so the graph is bit-identical for
-// every thread count.
+// Algorithm: the candidates of s are C(s) = kNN row(s) u ball(s, c*phi(s)); s keeps t in C(s) when
+// the rule holds. The row alone holds the ball when its k-th neighbour lies strictly farther than
+// c*phi(s) or the row is padded (it holds all n-1 other points); "strictly" matters: with k-th
+// distance == radius, tied points beyond the row may belong to the ball. The other balls are
+// answered by a uniform grid over the bounding cube, points sorted by the Morton code of their cell
+// (a query visits <= 27 cells of the level that fits its radius, each a contiguous key range), and
+// every candidate is decided with the exact formula above. The rules are symmetric, so an edge is
+// found from both ends whenever each lies in the other's candidate set; for rule max the remaining
+// pairs (t in ball(s), s neither in ball(t) nor in row(t)) are recorded by s for row t and merged
+// in from a sorted list.
+// "s in row(t)" is known without reading row(t) when |st|^2 is below the squared distance the kNN
+// result gives for row(t)'s last entry; those distances are checked against the points, and on any
+// mismatch the shortcut is dropped (the graph stays exact). Above 4096 points the rows are
+// processed in the grid's Morton order (cache locality); each row's kept members are a bit mask
+// over the kNN row until the CSR, with 64-bit offsets from a prefix sum, is written once in vertex
+// order. Every phase works on fixed blocks, so the graph is bit-identical for every thread count.
+// Large arrays are advised as transparent huge pages (first-touch page faults dominate otherwise).
+//
+// Requirements on knn: the exact kNN rows of these points (as every KnnMethod returns); a row
+// naming the same point twice is rejected.
 //
 // Samples with non-finite phi are degenerate: they get no edges at all (they are counted).
-// Complexity: O(n log n) for the tree (if needed) + O(n k + sum of ball sizes) expected; memory
-// O(n + |E|) (about 8n + 4|out| + 4|E| bytes besides the result when phi varies).
+// Complexity: O(n) for the grid (radix sort) + O(n k + sum of ball sizes) expected; memory besides
+// the result about 32n (points) + 8n (grid keys) + 8n (row reach) + 4n ceil(k/32) (masks) + 5n bytes.
 // Thread-safety: reentrant; runs in the caller's task arena.
 #pragma once
 #include <cstddef>
@@ -52,7 +61,7 @@ struct NeighbourhoodGraphDiagnostics {
   std::size_t max_degree = 0;
   double mean_degree = 0.0;             ///< 2|E| / n
   std::size_t queries_from_knn = 0;     ///< balls answered completely by the kNN row
-  std::size_t queries_from_tree = 0;    ///< balls that needed a search (kd-tree or, if <= 16, a linear scan)
+  std::size_t queries_from_tree = 0;    ///< balls that needed a search (Morton grid; linear scan when n <= 4096)
   std::size_t isolated = 0;             ///< vertices of degree 0 (degenerate ones included)
   std::size_t degenerate = 0;           ///< samples with non-finite phi (no edges by contract)
 };
