@@ -20,12 +20,14 @@ foreach(src ${LFSRECON_TEST_SOURCES})
 endforeach()
 
 # The CLI tests drive the built binary.
-if(TARGET lfsrecon_cli AND TARGET test_cli)
-  add_dependencies(test_cli lfsrecon_cli)
-  target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json)
-elseif(TARGET test_cli)
-  set_target_properties(test_cli PROPERTIES EXCLUDE_FROM_ALL ON)
-endif()
+foreach(cli_test test_cli test_cli_batch)
+  if(TARGET lfsrecon_cli AND TARGET ${cli_test})
+    add_dependencies(${cli_test} lfsrecon_cli)
+    target_link_libraries(${cli_test} PRIVATE nlohmann_json::nlohmann_json)
+  elseif(TARGET ${cli_test})
+    set_target_properties(${cli_test} PROPERTIES EXCLUDE_FROM_ALL ON)
+  endif()
+endforeach()
 
 # The installed package works for a downstream find_package(lfsrecon CONFIG REQUIRED) user.
 # Skipped in sanitizer builds: the consumer is built without sanitizer runtimes.

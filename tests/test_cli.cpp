@@ -1,5 +1,8 @@
 // The lfsrecon command line as users script it: exit status, the one-line error format, the JSON
-// report's keys, and the knn / sample / lfs / reconstruct / eval subcommands on small inputs.
+// report's keys, and the knn / sample / lfs / reconstruct / eval subcommands on small inputs; the
+// report on stdout, per-stage memory and counts, the progress line, the memory budget, and faults
+// (outputs that cannot be written, a write failing midway under a file-size limit).
+// Batch reconstruction (several inputs, -o a folder) is in test_cli_batch.cpp.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -36,10 +39,11 @@ std::string slurp(const fs::path& p) {
   return s.str();
 }
 
-// Runs the CLI with a shell command line (arguments are ours, quoted where needed).
-RunResult run(const std::string& args) {
+// Runs the CLI with a shell command line (arguments are ours, quoted where needed); `shell_prefix`
+// runs first in the same shell (e.g. a ulimit).
+RunResult run(const std::string& args, const std::string& shell_prefix = "") {
   const fs::path out = scratch_dir() / "stdout.txt", err = scratch_dir() / "stderr.txt";
-  const std::string cmd = std::string("'") + LFSRECON_CLI_PATH + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "' </dev/null";
+  const std::string cmd = shell_prefix + "'" + LFSRECON_CLI_PATH + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "' </dev/null";
   const int raw = std::system(cmd.c_str());
   RunResult r;
   r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + (WIFSIGNALED(raw) ? WTERMSIG(raw) : 0);
@@ -234,6 +238,210 @@ TEST(Cli, ResultsDoNotDependOnThreadCount) {
   EXPECT_FALSE(a.empty());
   EXPECT_EQ(a, slurp(path("t2.ply")));
   EXPECT_EQ(a, slurp(path("t8.ply")));
+}
+
+// ---- report on stdout, per-stage memory and counts, progress, memory budget, faults ----
+
+// A small disk sample shared by the tests below (written once).
+const std::string& disk_sample() {
+  static const std::string p = [] {
+    const std::string s = path("budget_disk.ply");
+    const RunResult r = run("sample --shape disk --n 2000 --sampling blue --seed 5 --no-sampling-radius -o '" + s + "' --quiet");
+    EXPECT_EQ(r.status, 0) << r.err;
+    return s;
+  }();
+  return p;
+}
+
+std::vector<std::string> dir_entries(const std::string& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+std::string fresh_dir(const std::string& name) {
+  const std::string d = path(name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+TEST(Cli, ReportDashIsTheOnlyThingOnStdout) {
+  RunResult r = run("reconstruct '" + disk_sample() + "' -o '" + path("dash.ply") + "' --report - --progress");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);  // throws if anything else is on stdout
+  EXPECT_EQ(j["command"], "reconstruct");
+  EXPECT_EQ(j["status"], "ok");
+  EXPECT_NE(r.err.find("reconstruct:"), std::string::npos) << "the summary line belongs on stderr: " << r.err;
+  // info and eval print on stdout by default; with --report - that goes to stderr.
+  r = run("info '" + disk_sample() + "' --report -");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["points"], 2000);
+  EXPECT_NE(r.err.find("2000 points"), std::string::npos) << r.err;
+  r = run("eval '" + path("dash.ply") + "' --points '" + disk_sample() + "' --json --report -");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["command"], "eval");
+  EXPECT_EQ(nlohmann::json::parse(r.err)["boundary_loops"], 1);
+}
+
+TEST(Cli, ReportHasPerStageMemoryAndTheCountsOfEveryStage) {
+  const RunResult r = run("reconstruct '" + disk_sample() + "' -o '" + path("counts.ply") + "' --quiet --report '" +
+                          path("counts.json") + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(slurp(path("counts.json")));
+  std::uint64_t previous = 0;
+  for (const auto& s : j["stages"]) {
+    ASSERT_TRUE(s.contains("peak_rss_bytes")) << s.dump();
+    const std::uint64_t peak = s["peak_rss_bytes"].get<std::uint64_t>();
+    EXPECT_GT(peak, 0u) << s.dump();
+    EXPECT_GE(peak, previous) << "a high-water mark never falls within one run: " << s.dump();
+    previous = peak;
+  }
+  EXPECT_GE(j["peak_rss_bytes"].get<std::uint64_t>(), previous);
+  EXPECT_GT(j["memory_estimate_bytes"].get<std::uint64_t>(), 0u);
+  const nlohmann::json& d = j["diagnostics"];
+  for (const char* stage : {"knn", "lfs", "graph", "subsample", "voronoi", "adjacency", "faces", "reinsert"})
+    EXPECT_TRUE(d.contains(stage) && d[stage].is_object() && !d[stage].empty()) << stage;
+  // The counts agree with each other and with the mesh.
+  EXPECT_EQ(d["points"], 2000);
+  EXPECT_EQ(d["knn"]["k"], 16);
+  EXPECT_EQ(d["lfs"]["points"], 2000);
+  EXPECT_EQ(d["lfs"]["ok"].get<std::size_t>() + d["lfs"]["degenerate"].get<std::size_t>() +
+                d["lfs"]["cut_by_hs"].get<std::size_t>(),
+            2000u);
+  EXPECT_GT(d["graph"]["edges"].get<std::size_t>(), 2000u);
+  EXPECT_EQ(d["subsample"]["sites"], d["sites"]);
+  EXPECT_EQ(d["voronoi"]["sites"], d["sites"]);
+  EXPECT_EQ(d["adjacency"]["sites"], d["sites"]);
+  EXPECT_EQ(d["faces"]["sites"], d["sites"]);
+  EXPECT_GT(d["faces"]["consensus_triangles"].get<std::size_t>(), 0u);
+  EXPECT_EQ(d["reinsert"]["inserted"].get<std::size_t>() + d["sites"].get<std::size_t>() + d["unused_points"].get<std::size_t>(),
+            2000u);
+  EXPECT_EQ(j["output"], path("counts.ply"));
+}
+
+TEST(Cli, ProgressOnlyWhenAskedForOffATerminalAndNeverWithQuiet) {
+  const std::string in = disk_sample(), out = path("progress.ply");
+  // stderr is a file here, not a terminal: no progress without --progress, only the summary line.
+  RunResult r = run("reconstruct '" + in + "' -o '" + out + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_EQ(r.err.find('%'), std::string::npos) << r.err;
+  r = run("reconstruct '" + in + "' -o '" + out + "' --progress");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_EQ(r.err.find('\r'), std::string::npos) << "off a terminal, progress is whole lines";
+  for (const char* stage : {"knn", "lfs", "graph", "reinsert"}) EXPECT_NE(r.err.find(stage), std::string::npos) << stage << "\n" << r.err;
+  EXPECT_NE(r.err.find("100.0%"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("points/s"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(" left"), std::string::npos) << r.err;
+  r = run("reconstruct '" + in + "' -o '" + out + "' --progress --quiet");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.err.empty()) << r.err;
+}
+
+TEST(Cli, MaxMemoryRefusesAnInputThatWouldNotFitBeforeReadingIt) {
+  const std::string in = disk_sample(), out = path("budget.ply");
+  fs::remove(out);
+  RunResult r = run("reconstruct '" + in + "' -o '" + out + "' --max-memory 1M --report '" + path("budget.json") + "'");
+  expect_one_error_line(r);
+  EXPECT_NE(r.err.find(in), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--max-memory"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("1.00 MiB"), std::string::npos) << "names the budget: " << r.err;
+  EXPECT_NE(r.err.find("2000 points"), std::string::npos) << "names what the estimate rests on: " << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  const nlohmann::json j = nlohmann::json::parse(slurp(path("budget.json")));
+  EXPECT_EQ(j["status"], "error");
+  EXPECT_TRUE(j["stages"].empty()) << "refused from the header, before reading: " << j.dump();
+  EXPECT_GT(j["memory_estimate_bytes"].get<std::uint64_t>(), 1024u * 1024u);
+
+  // XYZ has no header: its line count bounds the points.
+  write_text(path("budget.xyz"), lattice_xyz());
+  r = run("reconstruct '" + path("budget.xyz") + "' -o '" + out + "' --max-memory 1000");
+  expect_one_error_line(r);
+  EXPECT_NE(r.err.find("budget.xyz"), std::string::npos) << r.err;
+
+  // A budget that fits runs; suffixes K/M/G(/T), optional B or iB, any case.
+  for (const char* ok : {"4G", "4g", "4GiB", "4096M", "1.5G", "5000000K"})
+    EXPECT_EQ(run("reconstruct '" + in + "' -o '" + out + "' --quiet --max-memory " + ok).status, 0) << ok;
+  EXPECT_TRUE(fs::exists(out));
+  for (const char* bad : {"12X", "G", "-5M", "0", "1.2.3M", "''"}) {
+    r = run("reconstruct '" + in + "' -o '" + path("never.ply") + "' --max-memory " + bad);
+    expect_one_error_line(r);
+    EXPECT_NE(r.err.find("--max-memory"), std::string::npos) << bad << ": " << r.err;
+  }
+  EXPECT_FALSE(fs::exists(path("never.ply")));
+}
+
+TEST(Cli, OutputsThatCannotBeWrittenAreRefusedBeforeWork) {
+  const std::string in = disk_sample();
+  const std::string dir = fresh_dir("unwritable");
+  fs::create_directories(dir + "/a_dir.ply");
+  struct Case {
+    std::string args, names;
+  };
+  const std::vector<Case> cases = {
+      {"-o '" + dir + "/missing/out.ply'", "missing"},                // missing folder
+      {"-o '" + dir + "/a_dir.ply'", "a_dir.ply"},                    // an existing folder named like a file
+      {"-o '" + dir + "/out.stl'", "out.stl"},                        // a format we cannot write
+      {"-o '" + dir + "/out.ply' --format off", "--format"},          // contradicting the extension
+  };
+  for (const Case& c : cases) {
+    const RunResult r = run("reconstruct '" + in + "' " + c.args + " --report '" + path("unw.json") + "'");
+    // An existing folder as -o means folder output: a_dir.ply/<stem>.ply is written, not an error.
+    if (c.names == "a_dir.ply") {
+      ASSERT_EQ(r.status, 0) << r.err;
+      EXPECT_TRUE(fs::exists(dir + "/a_dir.ply/budget_disk.ply"));
+      continue;
+    }
+    expect_one_error_line(r);
+    EXPECT_NE(r.err.find(c.names), std::string::npos) << c.args << ": " << r.err;
+    if (c.names != "--format") {
+      const nlohmann::json j = nlohmann::json::parse(slurp(path("unw.json")));
+      EXPECT_EQ(j["status"], "error");
+      EXPECT_TRUE(j["stages"].empty()) << c.args << ": " << j.dump();
+    }
+  }
+  // An unwritable report is refused before the work too: no mesh appears.
+  const RunResult r = run("reconstruct '" + in + "' -o '" + dir + "/out.ply' --report '" + dir + "/missing/r.json'");
+  expect_one_error_line(r);
+  EXPECT_NE(r.err.find("missing/r.json"), std::string::npos) << r.err;
+  EXPECT_EQ(dir_entries(dir), std::vector<std::string>{"a_dir.ply"});
+  if (geteuid() != 0) {  // root writes anywhere: the permission case needs an ordinary user
+    const std::string ro = fresh_dir("read_only");
+    fs::permissions(ro, fs::perms::owner_read | fs::perms::owner_exec);
+    const RunResult p = run("reconstruct '" + in + "' -o '" + ro + "/out.ply'");
+    expect_one_error_line(p);
+    EXPECT_NE(p.err.find(ro), std::string::npos) << p.err;
+    fs::permissions(ro, fs::perms::owner_all);
+    EXPECT_TRUE(dir_entries(ro).empty());
+  }
+}
+
+TEST(Cli, WriteFailingMidwayKeepsTheOldFileAndLeavesNoPartialOne) {
+  // The mesh (2000 vertices as doubles + 4000 triangles, > 100 KB) exceeds a 40-block file-size limit
+  // (20 or 40 KB: sh counts 512-byte blocks, bash 1024); the report (a few KB) fits under it.
+  const std::string in = disk_sample();
+  const std::string dir = fresh_dir("fsize");
+  const std::string existing = dir + "/mesh.ply", fresh = dir + "/new.off";
+  write_text(existing, "precious");
+  for (const std::string& target : {existing, fresh}) {
+    const RunResult r = run("reconstruct '" + in + "' -o '" + target + "' --report '" + dir + "/r.json'", "ulimit -f 40; ");
+    expect_one_error_line(r);
+    EXPECT_NE(r.err.find(target), std::string::npos) << r.err;
+    const nlohmann::json j = nlohmann::json::parse(slurp(dir + "/r.json"));
+    EXPECT_EQ(j["status"], "error");
+    ASSERT_FALSE(j["stages"].empty());
+    EXPECT_EQ(j["stages"].back()["name"], "write") << "failed while writing, after the work: " << j.dump();
+    fs::remove(dir + "/r.json");
+  }
+  EXPECT_EQ(slurp(existing), "precious");
+  EXPECT_EQ(dir_entries(dir), std::vector<std::string>{"mesh.ply"}) << "no temporary, no partial new.off";
+  // Without the limit the same command succeeds and replaces the file.
+  ASSERT_EQ(run("reconstruct '" + in + "' -o '" + existing + "' --quiet").status, 0);
+  EXPECT_NE(slurp(existing), "precious");
+  EXPECT_EQ(lfsrecon::read_mesh(existing).vertices.size(), 3u * 2000u);
 }
 
 }  // namespace

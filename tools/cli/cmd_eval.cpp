@@ -3,6 +3,7 @@
 // degenerate/duplicate faces), the share of input points used as vertices, and the geometric error
 // both ways against the analytic surface of a truth file or a reference mesh, in units of the
 // input's mean nearest-neighbour spacing. --json prints the evaluation as one JSON object.
+// With --report -, stdout holds the report only; the summary or --json output goes to stderr.
 #include <iostream>
 
 #include "cli_common.hpp"
@@ -17,19 +18,19 @@ struct EvalArgs {
   bool json = false;
 };
 
-void print_summary(const MeshEvaluation& e) {
+void print_summary(std::ostream& out, const MeshEvaluation& e) {
   const MeshTopology& t = e.topology;
-  std::cout << "vertices " << t.vertices << ", faces " << t.faces << ", edges " << t.edges << "\n"
+  out << "vertices " << t.vertices << ", faces " << t.faces << ", edges " << t.edges << "\n"
             << "euler characteristic " << t.euler_characteristic << ", components " << t.components
             << ", boundary loops " << t.boundary_loops << ", " << (t.orientable ? "orientable" : "non-orientable") << "\n"
             << "non-manifold edges " << t.non_manifold_edges << ", non-manifold vertices " << t.non_manifold_vertices
             << ", degenerate faces " << t.degenerate_faces << ", duplicate faces " << t.duplicate_faces << "\n";
-  if (e.points_used) std::cout << "points used " << *e.points_used << "\n";
+  if (e.points_used) out << "points used " << *e.points_used << "\n";
   if (e.mesh_to_surface)
-    std::cout << "mesh -> surface (spacings): max " << e.mesh_to_surface->max << ", p99 " << e.mesh_to_surface->p99
+    out << "mesh -> surface (spacings): max " << e.mesh_to_surface->max << ", p99 " << e.mesh_to_surface->p99
               << ", mean " << e.mesh_to_surface->mean << "\n";
   if (e.surface_to_mesh)
-    std::cout << "surface -> mesh (spacings): max " << e.surface_to_mesh->max << ", p99 " << e.surface_to_mesh->p99
+    out << "surface -> mesh (spacings): max " << e.surface_to_mesh->max << ", p99 " << e.surface_to_mesh->p99
               << ", mean " << e.surface_to_mesh->mean << "\n";
 }
 }  // namespace
@@ -63,10 +64,12 @@ Subcommand register_eval(CLI::App& app) {
               const MeshEvaluation e = report.stage("eval", [&] { return evaluate_mesh(mesh, options); });
               const std::string json = to_json(e);
               report.fields()["evaluation"] = nlohmann::json::parse(json);
+              // With --report - stdout carries the report alone (it holds the evaluation too).
+              std::ostream& os = args->shared.report_path == "-" ? std::cerr : std::cout;
               if (args->json)
-                std::cout << json << '\n';
+                os << json << '\n';
               else if (!args->shared.quiet)
-                print_summary(e);
+                print_summary(os, e);
             });
           }};
 }

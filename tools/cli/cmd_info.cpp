@@ -1,5 +1,5 @@
 // lfsrecon info INPUT: what a point file holds (points, dropped non-finite elements, bounding box,
-// normals, extra properties) without running any stage.
+// normals, extra properties) without running any stage, on stdout (on stderr with --report -).
 #include <algorithm>
 #include <cmath>
 #include <iostream>
@@ -44,14 +44,16 @@ Subcommand register_info(CLI::App& app) {
                 f["bbox_min"] = {lo[0], lo[1], lo[2]};
                 f["bbox_max"] = {hi[0], hi[1], hi[2]};
               }
+              // With --report - stdout carries the report alone; the description then goes to stderr.
+              std::ostream& os = args->shared.report_path == "-" ? std::cerr : std::cout;
               if (!args->shared.quiet) {
-                std::cout << args->input << ": " << c.size() << " points";
-                if (!input.non_finite.empty()) std::cout << " (" << input.non_finite.size() << " non-finite dropped)";
-                std::cout << (c.has_normals() ? ", normals" : "") << '\n';
+                os << args->input << ": " << c.size() << " points";
+                if (!input.non_finite.empty()) os << " (" << input.non_finite.size() << " non-finite dropped)";
+                os << (c.has_normals() ? ", normals" : "") << '\n';
                 if (!c.xyz.empty())
-                  std::cout << "bbox: [" << lo[0] << ", " << lo[1] << ", " << lo[2] << "] - [" << hi[0] << ", " << hi[1]
+                  os << "bbox: [" << lo[0] << ", " << lo[1] << ", " << lo[2] << "] - [" << hi[0] << ", " << hi[1]
                             << ", " << hi[2] << "]\n";
-                for (const auto& p : c.properties) std::cout << "property: " << p.name << '\n';
+                for (const auto& p : c.properties) os << "property: " << p.name << '\n';
               }
             });
           }};

@@ -1,5 +1,6 @@
 // lfsrecon: command-line front end. One binary, one subcommand per pipeline job.
 // Exit status: 0 success; 1 bad usage or bad input, with one line "lfsrecon: error: ..." on stderr.
+#include <csignal>
 #include <exception>
 #include <iostream>
 
@@ -8,6 +9,9 @@
 
 int main(int argc, char** argv) {
   using namespace lfsrecon::cli;
+  // A file-size limit (RLIMIT_FSIZE) would otherwise kill us mid-write with SIGXFSZ; ignored, the
+  // write fails with EFBIG and the atomic writer removes its temporary, like on a full disk.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"lfsrecon: surface reconstruction from points, boundary-aware local feature size"};
   app.set_version_flag("--version", std::string(lfsrecon::version()));
   app.require_subcommand(1);

@@ -85,16 +85,26 @@ std::size_t sample_count(const EvalOptions& o, double area, double unit) {
 
 std::size_t count_points_used(const TriangleMesh& mesh, const PointView& points) {
   using namespace detail;
-  const std::size_t nv = mesh.vertex_count();
+  // Only vertices some triangle references count: a mesh that keeps every input point as a
+  // vertex (lfsrecon's own output does) must not score the unused ones.
+  const std::size_t all_v = mesh.vertex_count();
+  std::vector<unsigned char> referenced(all_v, 0);
+  for (const index_t v : mesh.triangles)
+    if (v < all_v) referenced[v] = 1;
+  std::vector<index_t> used_v;
+  for (std::size_t v = 0; v < all_v; ++v)
+    if (referenced[v]) used_v.push_back(static_cast<index_t>(v));
+  const std::size_t nv = used_v.size();
   std::vector<DoubleKey> exact(nv);
   std::vector<FloatKey> rounded_all(nv);
   std::vector<unsigned char> is_float(nv);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t v = r.begin(); v != r.end(); ++v) {
+    for (std::size_t j = r.begin(); j != r.end(); ++j) {
+      const std::size_t v = used_v[j];
       const double x = mesh.vertices[3 * v], y = mesh.vertices[3 * v + 1], z = mesh.vertices[3 * v + 2];
-      exact[v] = double_key(x, y, z);
-      rounded_all[v] = float_key(x, y, z);
-      is_float[v] = float_exact(x) && float_exact(y) && float_exact(z);
+      exact[j] = double_key(x, y, z);
+      rounded_all[j] = float_key(x, y, z);
+      is_float[j] = float_exact(x) && float_exact(y) && float_exact(z);
     }
   });
   std::vector<FloatKey> rounded_exact;

@@ -13,6 +13,8 @@
 #include <tuple>
 
 #include "lfsrecon/core/error.hpp"
+#include "lfsrecon/subsample/hop_stable_subsample.hpp"
+#include <tbb/parallel_sort.h>
 
 namespace lfsrecon {
 namespace {
@@ -62,6 +64,33 @@ class FlipMesh {
         A[he[i + 1].t][he[i + 1].k] = he[i].t;
       }
       i = e;
+    }
+  }
+
+  // Breadth-first re-orientation from the first triangle of each component, which keeps its
+  // orientation: an orientable component comes out as it went in (or reversed, if the caller's
+  // was inconsistent), a non-orientable one gets its seam where this canonical order puts it.
+  void orient_by_bfs() {
+    std::vector<std::uint8_t> seen(T.size(), 0);
+    std::vector<index_t> queue;
+    for (std::size_t s = 0; s < T.size(); ++s) {
+      if (seen[s]) continue;
+      seen[s] = 1;
+      queue.assign(1, static_cast<index_t>(s));
+      for (std::size_t q = 0; q < queue.size(); ++q) {
+        const index_t t = queue[q];
+        for (int k = 0; k < 3; ++k) {
+          const index_t u = A[t][k];
+          if (u == invalid_index || seen[u]) continue;
+          seen[u] = 1;
+          const int ku = slot_of_edge(u, T[t][k], T[t][(k + 1) % 3]);
+          if (ku >= 0 && T[u][ku] == T[t][k]) {
+            std::swap(T[u][1], T[u][2]);
+            std::swap(A[u][0], A[u][2]);
+          }
+          queue.push_back(u);
+        }
+      }
     }
   }
 
@@ -861,7 +890,24 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
         throw Error(ErrorCode::invalid_argument, "reinsert_points: site triangle " + std::to_string(t) + " has an index >= n");
 
   FlipMesh mesh(copy_points(points), options);
-  mesh.build(site_mesh.triangles);
+  // Every order below derives from the points' coordinates, not their positions in the input,
+  // so a shuffled input gives the same mesh up to relabelling: site triangles are rotated to
+  // start at their smallest key and sorted by key, regions are taken by their site's key, points
+  // within a hop by their own key (exact duplicates share a key and fall back to the index).
+  const std::vector<std::uint64_t> key = coordinate_priorities(points, 0);
+  auto key_less = [&](index_t a, index_t b) { return key[a] != key[b] ? key[a] < key[b] : a < b; };
+  std::vector<Triangle> site_tris(site_mesh.triangles);
+  for (Triangle& t : site_tris) {
+    const int m = key_less(t[1], t[0]) ? (key_less(t[2], t[1]) ? 2 : 1) : (key_less(t[2], t[0]) ? 2 : 0);
+    std::rotate(t.begin(), t.begin() + m, t.end());
+  }
+  std::sort(site_tris.begin(), site_tris.end(), [&](const Triangle& a, const Triangle& b) {
+    for (int i = 0; i < 3; ++i)
+      if (a[i] != b[i]) return key_less(a[i], b[i]);
+    return false;
+  });
+  mesh.build(site_tris);
+  mesh.orient_by_bfs();
   mesh.flip_cap = 64 * n + 4096;
   if (options.delaunay_passes) mesh.global_pass();
 
@@ -879,8 +925,17 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
                                                    " has an owner >= n or no hop distance");
     order.push_back(static_cast<index_t>(v));
   }
-  // (owner, hop, index) order by two stable counting sorts (hop, then owner): O(n), no comparisons.
+  // (site key, hop, point key) order: a parallel sort by point key, then two stable counting
+  // sorts (hop, then the rank of the owner's key). O(n log n) for the first, O(n) for the others.
   {
+    tbb::parallel_sort(order.begin(), order.end(), key_less);
+    std::vector<index_t> owners;
+    for (const index_t v : order) owners.push_back(owner[v]);
+    std::sort(owners.begin(), owners.end());
+    owners.erase(std::unique(owners.begin(), owners.end()), owners.end());
+    std::sort(owners.begin(), owners.end(), key_less);
+    std::vector<index_t> rank(n, 0);
+    for (std::size_t i = 0; i < owners.size(); ++i) rank[owners[i]] = static_cast<index_t>(i);
     std::uint32_t max_hop = 0;
     for (const index_t v : order) max_hop = std::max(max_hop, hop[v]);
     std::vector<std::size_t> count(static_cast<std::size_t>(max_hop) + 2, 0);
@@ -888,10 +943,10 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     for (std::size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
     std::vector<index_t> tmp(order.size());
     for (const index_t v : order) tmp[count[hop[v]]++] = v;
-    count.assign(n + 1, 0);
-    for (const index_t v : tmp) ++count[owner[v] + 1];
-    for (std::size_t i = 1; i <= n; ++i) count[i] += count[i - 1];
-    for (const index_t v : tmp) order[count[owner[v]]++] = v;
+    count.assign(owners.size() + 1, 0);
+    for (const index_t v : tmp) ++count[rank[owner[v]] + 1];
+    for (std::size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
+    for (const index_t v : tmp) order[count[rank[owner[v]]]++] = v;
   }
 
   if (normals.size() == 3 * n) mesh.N = normals;
@@ -905,8 +960,8 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
       if (mesh.vt[q] == invalid_index) continue;
       const double dd = (mesh.P[q] - mesh.P[p]).squaredNorm();
       if (owner[q] == owner[p] && hop[q] + 1 == hop[p]) {
-        if (dd < best_d) best_d = dd, best = q;
-      } else if (dd < any_d) {
+        if (dd < best_d || (dd == best_d && key_less(q, best))) best_d = dd, best = q;
+      } else if (dd < any_d || (dd == any_d && key_less(q, any))) {
         any_d = dd, any = q;
       }
     }

@@ -18,7 +18,8 @@
 
 namespace lfsrecon {
 
-/// How many input points are mesh vertices. Matching rule (exact, no tolerance):
+/// How many input points are vertices of at least one triangle (unreferenced vertices do not
+/// count). Matching rule (exact, no tolerance):
 ///  * a point matches a vertex whose three double coordinates are equal to the point's (so -0.0
 ///    equals +0.0, and a NaN never matches);
 ///  * a float round trip is tolerated: when the point or the vertex holds values exactly
