@@ -925,15 +925,44 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
                                                    " has an owner >= n or no hop distance");
     order.push_back(static_cast<index_t>(v));
   }
-  // (site key, hop, point key) order: a parallel sort by point key, then two stable counting
-  // sorts (hop, then the rank of the owner's key). O(n log n) for the first, O(n) for the others.
+  // (site Morton code, hop, point key) order: a parallel sort by point key, then two stable
+  // counting sorts (hop, then the rank of the owner's code). O(n log n) for the first, O(n) for the others.
   {
     tbb::parallel_sort(order.begin(), order.end(), key_less);
     std::vector<index_t> owners;
     for (const index_t v : order) owners.push_back(owner[v]);
     std::sort(owners.begin(), owners.end());
     owners.erase(std::unique(owners.begin(), owners.end()), owners.end());
-    std::sort(owners.begin(), owners.end(), key_less);
+    // Regions in Morton order of their sites (21 bits per axis in the bounding box): as
+    // independent of the input order as the keys, and it keeps consecutive regions near each other
+    // in memory (hash order made the insertions twice as slow at 1e6 points).
+    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    for (const index_t v : owners) lo = lo.cwiseMin(mesh.P[v]), hi = hi.cwiseMax(mesh.P[v]);
+    const Vec3 ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
+    auto spread = [](std::uint64_t x) {
+      x &= 0x1fffff;
+      x = (x | x << 32) & 0x1f00000000ffffULL;
+      x = (x | x << 16) & 0x1f0000ff0000ffULL;
+      x = (x | x << 8) & 0x100f00f00f00f00fULL;
+      x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+      x = (x | x << 2) & 0x1249249249249249ULL;
+      return x;
+    };
+    auto morton = [&](index_t v) {
+      std::uint64_t code = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double f = std::clamp((mesh.P[v][c] - lo[c]) / ext[c], 0.0, 1.0);
+        code |= spread(static_cast<std::uint64_t>(f * 2097151.0)) << c;
+      }
+      return code;
+    };
+    std::vector<std::pair<std::uint64_t, index_t>> by_code;
+    by_code.reserve(owners.size());
+    for (const index_t v : owners) by_code.emplace_back(morton(v), v);
+    std::sort(by_code.begin(), by_code.end(), [&](const auto& a, const auto& b) {
+      return a.first != b.first ? a.first < b.first : key_less(a.second, b.second);
+    });
+    for (std::size_t i = 0; i < owners.size(); ++i) owners[i] = by_code[i].second;
     std::vector<index_t> rank(n, 0);
     for (std::size_t i = 0; i < owners.size(); ++i) rank[owners[i]] = static_cast<index_t>(i);
     std::uint32_t max_hop = 0;
@@ -998,12 +1027,21 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   if (options.delaunay_passes) mesh.global_pass();
   mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals);
   mesh.d.peeled = options.peel_boundary ? mesh.peel(std::cos(options.peel_angle_degrees * std::numbers::pi / 180.0)) : 0;
-  if (!mesh.alive.empty()) {
-    std::size_t w = 0;
+  if (mesh.d.peeled > 0) {
+    // Compact the triangles, renumbering the adjacency (peeled triangles were unlinked already).
+    std::vector<index_t> new_id(mesh.T.size(), invalid_index);
+    index_t w = 0;
     for (std::size_t t = 0; t < mesh.T.size(); ++t)
-      if (mesh.alive[t]) mesh.T[w++] = mesh.T[t];
+      if (mesh.alive[t]) new_id[t] = w++;
+    for (std::size_t t = 0; t < mesh.T.size(); ++t) {
+      if (!mesh.alive[t]) continue;
+      std::array<index_t, 3> a = mesh.A[t];
+      for (index_t& u : a) u = u == invalid_index ? invalid_index : new_id[u];
+      mesh.T[new_id[t]] = mesh.T[t];
+      mesh.A[new_id[t]] = a;
+    }
     mesh.T.resize(w);
-    mesh.build(std::vector<Triangle>(mesh.T));
+    mesh.A.resize(w);
   }
 
   ReconstructedMesh out;

@@ -31,8 +31,8 @@
 // Splits, attachments and flips keep the mesh an oriented manifold (the orientation of the site
 // mesh is inherited), the Euler characteristic and the number of boundary loops unchanged.
 //
-// Order: points sorted by (site key, hop, point key) - region by region, centre out, keys hashed
-// from the coordinates so that the input order does not matter. Sequential and
+// Order: points sorted by (Morton code of the site, hop, point key) - region by region, centre
+// out; code and keys come from the coordinates, so the input order does not matter. Sequential and
 // deterministic [the region-parallel variant of pipeline.md §2.7 is not implemented]; points whose
 // walk fails are retried after the others (three rounds; the last may attach where the mesh
 // already folds rather than leave the point out).

@@ -1,0 +1,216 @@
+// Issue 7 §5: noise and outliers beyond the theory. Blue-noise samples of the sphere, the disk and
+// the Möbius strip (kNoisePoints surface points each) with Gaussian noise along the true normal of
+// sigma = 0.1 and 0.2 mean spacings, and clean samples with 1% outliers uniform in the bounding box
+// padded by 10% (the same definitions as sample_surface's noise/outliers options; applied here to
+// one clean sample per shape because sampling, not reconstruction, dominates the run time):
+// reconstruct() must return a manifold mesh with the shape's topology, every outlier left out of
+// the mesh and counted as unused. Levels the library does not reach are DISABLED_ tests with the
+// measured failure in a comment. About 15 s in Release on 2 cores.
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <numbers>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "lfsrecon/eval/mesh_topology.hpp"
+#include "lfsrecon/mesh/reconstruct.hpp"
+#include "lfsrecon/sample/surface_sample.hpp"
+#include "lfsrecon/subsample/hop_stable_subsample.hpp"
+
+namespace {
+using lfsrecon::index_t;
+
+constexpr std::size_t kNoisePoints = 50000;
+
+struct Case {
+  lfsrecon::Shape shape;
+  double noise;     // sigma in mean spacings
+  double outliers;  // fraction of the surface points, added on top
+};
+
+struct Outcome {
+  lfsrecon::SurfaceSample sample;
+  lfsrecon::Reconstruction r;
+  lfsrecon::MeshTopology t;
+  std::vector<std::uint8_t> used;
+  std::size_t used_count = 0, outliers = 0, outliers_used = 0, surface_used = 0;
+};
+
+double hash01(std::uint64_t i) { return static_cast<double>(lfsrecon::splitmix64(i) >> 11) * 0x1.0p-53; }
+
+// One clean blue-noise sample per shape, shared by its cases (lfs truth at low resolution: unused).
+const lfsrecon::SurfaceSample& clean(lfsrecon::Shape shape) {
+  static std::map<lfsrecon::Shape, lfsrecon::SurfaceSample> cache;
+  auto it = cache.find(shape);
+  if (it == cache.end()) {
+    lfsrecon::SampleOptions o;
+    o.n = kNoisePoints;
+    o.sampling = lfsrecon::Sampling::blue;
+    o.seed = 17;
+    o.compute_sampling_radius = false;
+    o.lfs.surface_points = 2000;
+    o.lfs.boundary_points = 512;
+    it = cache.emplace(shape, lfsrecon::sample_surface({shape}, o)).first;
+  }
+  return it->second;
+}
+
+// The clean sample displaced along its true normals by N(0, (noise * spacing)^2), plus
+// round(outliers * n) points uniform in the bounding box padded by 10% of its size.
+lfsrecon::SurfaceSample perturbed(const Case& c) {
+  lfsrecon::SurfaceSample s = clean(c.shape);
+  const std::size_t n = s.cloud.size();
+  const double sigma = c.noise * s.spacing;
+  for (std::size_t i = 0; i < n && sigma > 0; ++i) {
+    const double u1 = 1.0 - hash01(4 * i + 1), u2 = hash01(4 * i + 2);  // Box-Muller, u1 in (0, 1]
+    const double g = std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * std::numbers::pi * u2);
+    for (std::size_t d = 0; d < 3; ++d) s.cloud.xyz[3 * i + d] += sigma * g * static_cast<double>(s.cloud.normals[3 * i + d]);
+  }
+  Eigen::Vector3d lo, hi;
+  lfsrecon::bounding_box(s.shape, lo, hi);
+  const Eigen::Vector3d pad = 0.1 * (hi - lo);
+  lo -= pad;
+  hi += pad;
+  const auto m = static_cast<std::size_t>(std::llround(c.outliers * static_cast<double>(n)));
+  for (std::size_t j = 0; j < m; ++j) {
+    for (int d = 0; d < 3; ++d) {
+      const double t = hash01(0x5eed000000ULL + 3 * j + static_cast<std::uint64_t>(d));
+      s.cloud.xyz.push_back(lo[d] + t * (hi[d] - lo[d]));
+      s.cloud.normals.push_back(0.0f);
+    }
+    s.outlier.push_back(1);
+  }
+  return s;
+}
+
+Outcome run(const Case& c) {
+  Outcome x;
+  x.sample = perturbed(c);
+  x.r = lfsrecon::reconstruct(x.sample.cloud.view());
+  x.t = lfsrecon::mesh_topology(x.r.mesh);
+  const std::size_t n = x.sample.cloud.size();
+  x.used.assign(n, 0);
+  for (index_t v : x.r.mesh.triangles) x.used[v] = 1;
+  for (std::size_t i = 0; i < n; ++i) {
+    x.used_count += x.used[i];
+    x.outliers += x.sample.outlier[i];
+    x.outliers_used += x.sample.outlier[i] && x.used[i];
+    x.surface_used += !x.sample.outlier[i] && x.used[i];
+  }
+  return x;
+}
+
+void expect_manifold(const Outcome& x) {
+  EXPECT_EQ(x.r.mesh.vertices, x.sample.cloud.xyz);
+  EXPECT_EQ(x.t.non_manifold_edges, 0u);
+  EXPECT_EQ(x.t.non_manifold_vertices, 0u);
+  EXPECT_EQ(x.t.degenerate_faces, 0u);
+  EXPECT_EQ(x.t.duplicate_faces, 0u);
+  EXPECT_EQ(x.t.open_boundary_chains, 0u);
+  EXPECT_EQ(x.r.boundary_loops.size(), x.t.boundary_loops);
+  EXPECT_EQ(x.r.orientable, x.t.orientable);
+  if (x.t.orientable) {
+    EXPECT_TRUE(x.t.consistently_oriented);
+  }
+  EXPECT_EQ(x.r.diagnostics.unused, x.sample.cloud.size() - x.used_count);
+}
+
+std::string describe(const Outcome& x) {
+  const lfsrecon::ReconstructDiagnostics& d = x.r.diagnostics;
+  return "points " + std::to_string(d.points) + ", used " + std::to_string(x.used_count) + ", unused " +
+         std::to_string(d.unused) + ", degenerate " + std::to_string(d.degenerate) + "; graph max_degree " +
+         std::to_string(d.graph.max_degree) + "; sites " + std::to_string(d.sites) + ", site triangles " +
+         std::to_string(d.site_triangles) + ", holes_not_filled " + std::to_string(d.faces.holes_not_filled) +
+         ", faces components " + std::to_string(d.faces.components) + "; reinsert locate_failures " +
+         std::to_string(d.reinsert.locate_failures) + "; mesh chi " + std::to_string(x.t.euler_characteristic) + ", loops " +
+         std::to_string(x.t.boundary_loops) + ", components " + std::to_string(x.t.components);
+}
+
+void expect_topology(const Outcome& x) {
+  const lfsrecon::SurfaceFacts& f = x.sample.facts;
+  EXPECT_EQ(x.t.euler_characteristic, f.euler_characteristic) << describe(x);
+  EXPECT_EQ(x.t.boundary_loops, static_cast<std::size_t>(f.boundary_loops));
+  EXPECT_EQ(x.t.orientable, f.orientable);
+  EXPECT_EQ(x.t.components, static_cast<std::size_t>(f.components));
+}
+
+// Outliers: none in the mesh, all of them counted among the unused points; the surface points
+// themselves are (almost) all used.
+void expect_outliers_left_out(const Outcome& x) {
+  EXPECT_EQ(x.outliers_used, 0u) << "of " << x.outliers << " outliers; " << describe(x);
+  EXPECT_GE(x.r.diagnostics.unused, x.outliers);
+  EXPECT_GE(static_cast<double>(x.surface_used), 0.99 * static_cast<double>(kNoisePoints));
+}
+
+std::string name(const Case& c) {
+  std::string s(lfsrecon::shape_name(c.shape));
+  s[0] = static_cast<char>(s[0] - 'a' + 'A');
+  if (c.noise > 0) s += "_noise" + std::to_string(static_cast<int>(c.noise * 100 + 0.5)) + "pct";
+  if (c.outliers > 0) s += "_outliers" + std::to_string(static_cast<int>(c.outliers * 100 + 0.5)) + "pct";
+  return s;
+}
+
+// gtest prints parameters through this (the default would dump Case's bytes, padding included).
+void PrintTo(const Case& c, std::ostream* os) { *os << name(c); }
+
+class Noise : public ::testing::TestWithParam<Case> {};
+
+TEST_P(Noise, ManifoldWithTheShapesTopology) {
+  const Outcome x = run(GetParam());
+  expect_manifold(x);
+  expect_topology(x);
+  expect_outliers_left_out(x);  // no outliers here: only the 99% of surface points used
+}
+
+INSTANTIATE_TEST_SUITE_P(Issue7, Noise,
+                         ::testing::Values(Case{lfsrecon::Shape::sphere, 0.1, 0}, Case{lfsrecon::Shape::sphere, 0.2, 0},
+                                           Case{lfsrecon::Shape::disk, 0.1, 0}, Case{lfsrecon::Shape::disk, 0.2, 0},
+                                           Case{lfsrecon::Shape::moebius, 0.1, 0}),
+                         [](const auto& param_info) { return name(param_info.param); });
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 50k blue-noise Möbius points, sigma 0.2
+// spacing): manifold, but chi -1 and 2 boundary loops instead of chi 0 and 1 loop - the measured
+// limit on the Möbius strip lies between 0.1 and 0.2 spacing (0.1 passes). Stage: faces -
+// diagnostics.faces.holes_not_filled = 2 (1133 sites, 2105 site triangles); every point is used.
+// (With sample_surface's own noise realisation at seed 17 the case passed in an earlier run, so 0.2
+// spacing is at the edge, not far beyond it.)
+INSTANTIATE_TEST_SUITE_P(DISABLED_Issue7, Noise, ::testing::Values(Case{lfsrecon::Shape::moebius, 0.2, 0}),
+                         [](const auto& param_info) { return name(param_info.param); });
+
+class Outliers : public ::testing::TestWithParam<Case> {};
+
+TEST_P(Outliers, Manifold) {
+  const Outcome x = run(GetParam());
+  expect_manifold(x);
+}
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 50k blue-noise points + 500 outliers):
+// the mesh is manifold but takes in most outliers as vertices, and on the Möbius strip has the
+// wrong topology:
+//   sphere:  479 of 500 outliers in the mesh, unused 345 (topology right: chi 2), graph max_degree
+//               9095, 9 sites, 10 site triangles, 345 reinsert locate_failures
+//   disk:    500 of 500 outliers in the mesh, unused 0 (topology right: chi 1, 1 loop), graph
+//               max_degree 831, 1053 sites
+//   Möbius:  487 of 500 outliers in the mesh, unused 71, chi 1 and orientable instead of chi 0,
+//               non-orientable; graph max_degree 8535, 7 sites, 1 site triangle, 71 locate_failures
+// Stage: graph - an outlier's φ is large (its cell is bounded only by far surface points), so under
+// the max rule its ball joins it to thousands of surface points and the hop-stable subsample
+// collapses to a handful of sites; reinsertion then puts the outliers into the mesh.
+TEST_P(Outliers, DISABLED_TheShapesTopologyAndNoOutlierInTheMesh) {
+  const Outcome x = run(GetParam());
+  expect_topology(x);
+  expect_outliers_left_out(x);
+}
+
+INSTANTIATE_TEST_SUITE_P(Issue7, Outliers,
+                         ::testing::Values(Case{lfsrecon::Shape::sphere, 0, 0.01}, Case{lfsrecon::Shape::disk, 0, 0.01},
+                                           Case{lfsrecon::Shape::moebius, 0, 0.01}),
+                         [](const auto& param_info) { return name(param_info.param); });
+
+}  // namespace

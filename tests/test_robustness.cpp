@@ -1,0 +1,664 @@
+// Issue 7 §1: bad and degenerate input through the library's reconstruct(). Every case must end in
+// either a valid result - a manifold mesh (no edge in more than two triangles, every vertex link one
+// disk or half-disk, no degenerate or duplicate triangles), vertices = the input points bit for bit,
+// diagnostics accounting for every point left out - or a clear lfsrecon::Error; never a crash or a
+// hang. Where the surface is well sampled the exact topology (Euler characteristic, boundary loops,
+// orientability, components) is asserted too.
+// Cases that currently fail because of the library are kept as DISABLED_ tests with the measured
+// failure in a comment above them.
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <numbers>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "lfsrecon/core/error.hpp"
+#include "lfsrecon/eval/mesh_topology.hpp"
+#include "lfsrecon/mesh/reconstruct.hpp"
+#include "lfsrecon/sample/lattice.hpp"
+#include "lfsrecon/sample/surface_sample.hpp"
+#include "lfsrecon/subsample/hop_stable_subsample.hpp"
+
+namespace {
+using lfsrecon::index_t;
+using Vec3 = Eigen::Vector3d;
+
+double hash01(std::uint64_t i) { return static_cast<double>(lfsrecon::splitmix64(i) >> 11) * 0x1.0p-53; }
+
+struct Pts {
+  std::vector<double> xyz;
+  std::size_t size() const { return xyz.size() / 3; }
+  lfsrecon::PointView view() const { return lfsrecon::PointView(xyz.data(), size()); }
+  Vec3 p(std::size_t i) const { return {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]}; }
+  void add(const Vec3& x) { xyz.insert(xyz.end(), {x[0], x[1], x[2]}); }
+};
+
+// Jittered hexagonal grid of spacing h over the parameter rectangle [u0, u1] x [v0, v1] (jitter in
+// units of h, uniform per coordinate), each parameter point mapped to 3D by f.
+template <typename F>
+Pts hex_patch(double u0, double u1, double v0, double v1, double h, double jitter, std::uint64_t seed, F&& f) {
+  Pts s;
+  const double dv = h * std::sqrt(3.0) / 2;
+  const int nv = static_cast<int>(std::floor((v1 - v0) / dv));
+  const int nu = static_cast<int>(std::floor((u1 - u0) / h));
+  std::uint64_t id = seed * 0x100000000ULL;
+  for (int j = 0; j <= nv; ++j)
+    for (int i = 0; i <= nu; ++i, ++id) {
+      double u = u0 + (i + 0.5 * (j & 1)) * h, v = v0 + j * dv;
+      u += jitter * h * (hash01(2 * id) - 0.5);
+      v += jitter * h * (hash01(2 * id + 1) - 0.5);
+      if (u < u0 || u > u1 || v < v0 || v > v1) continue;
+      s.add(f(u, v));
+    }
+  return s;
+}
+
+// Fibonacci sphere of radius 1, jittered tangentially by `jitter` spacings.
+Pts sphere(std::size_t n, double jitter = 0.25) {
+  Pts c;
+  const double ga = std::numbers::pi * (3.0 - std::sqrt(5.0)), h = std::sqrt(4 * std::numbers::pi / static_cast<double>(n));
+  for (std::size_t i = 0; i < n; ++i) {
+    const double z = 1.0 - (2.0 * static_cast<double>(i) + 1.0) / static_cast<double>(n);
+    const double r = std::sqrt(1 - z * z), a = ga * static_cast<double>(i);
+    Vec3 x(r * std::cos(a), r * std::sin(a), z);
+    x += jitter * h * Vec3(hash01(3 * i) - 0.5, hash01(3 * i + 1) - 0.5, hash01(3 * i + 2) - 0.5);
+    c.add(x.normalized());
+  }
+  return c;
+}
+
+// Jittered hexagonal grid in the unit disk (z = 0).
+Pts disk(double h, double jitter = 0.3) {
+  Pts d = hex_patch(-1, 1, -1, 1, h, jitter, 7, [](double u, double v) { return Vec3(u, v, 0); });
+  Pts out;
+  for (std::size_t i = 0; i < d.size(); ++i)
+    if (d.p(i).squaredNorm() <= 1.0) out.add(d.p(i));
+  return out;
+}
+
+struct Outcome {
+  lfsrecon::Reconstruction r;
+  lfsrecon::MeshTopology t;
+  std::vector<std::uint8_t> used;  // per input point: in some triangle
+  std::size_t used_count = 0;
+};
+
+Outcome run(const lfsrecon::PointView& v, const lfsrecon::ReconstructOptions& o = {}) {
+  Outcome x;
+  x.r = lfsrecon::reconstruct(v, o);
+  x.t = lfsrecon::mesh_topology(x.r.mesh);
+  x.used.assign(v.size(), 0);
+  for (index_t i : x.r.mesh.triangles) x.used[i] = 1;
+  for (std::uint8_t u : x.used) x.used_count += u;
+  return x;
+}
+Outcome run(const Pts& p, const lfsrecon::ReconstructOptions& o = {}) { return run(p.view(), o); }
+
+// The stage diagnostics that explain a wrong answer, for failure messages.
+std::string describe(const Outcome& x) {
+  const lfsrecon::ReconstructDiagnostics& d = x.r.diagnostics;
+  std::string s = "points " + std::to_string(d.points) + ", triangles " + std::to_string(x.r.mesh.triangle_count()) +
+                  ", used " + std::to_string(x.used_count) + ", non_finite " + std::to_string(d.non_finite) +
+                  ", degenerate " + std::to_string(d.degenerate) + ", unused " + std::to_string(d.unused) + "; lfs boundary " +
+                  std::to_string(d.lfs.boundary) + "; graph edges " + std::to_string(d.graph.edges) + " max_degree " +
+                  std::to_string(d.graph.max_degree) + " isolated " + std::to_string(d.graph.isolated) + "; sites " +
+                  std::to_string(d.sites) + "; voronoi unreachable " + std::to_string(d.voronoi.unreachable) +
+                  " max_region " + std::to_string(d.voronoi.max_region_size) + "; certified pairs " +
+                  std::to_string(d.adjacency.certified_pairs) + "; site triangles " + std::to_string(d.site_triangles) +
+                  " faces components " + std::to_string(d.faces.components) + " holes_not_filled " +
+                  std::to_string(d.faces.holes_not_filled) + " isolated_sites " + std::to_string(d.faces.isolated_sites) +
+                  "; reinsert inserted " + std::to_string(d.reinsert.inserted) + " duplicates " +
+                  std::to_string(d.reinsert.duplicates) + " locate_failures " + std::to_string(d.reinsert.locate_failures) +
+                  " unowned " + std::to_string(d.reinsert.unowned) + "; mesh chi " + std::to_string(x.t.euler_characteristic) +
+                  " loops " + std::to_string(x.t.boundary_loops) + " components " + std::to_string(x.t.components);
+  return s;
+}
+
+// The output contract of a valid result (mesh/reconstruct.hpp), whatever the input was.
+void expect_valid(const Outcome& x, const lfsrecon::PointView& in) {
+  const lfsrecon::Reconstruction& r = x.r;
+  const std::size_t n = in.size();
+  ASSERT_EQ(r.mesh.vertex_count(), n);
+  bool same = true;
+  for (std::size_t i = 0; i < n && same; ++i)
+    for (int d = 0; d < 3; ++d) {
+      const double a = in.coord(i, d), b = r.mesh.vertices[3 * i + static_cast<std::size_t>(d)];
+      same = same && std::memcmp(&a, &b, sizeof a) == 0;
+    }
+  EXPECT_TRUE(same) << "mesh vertices are not the input points bit for bit";
+  EXPECT_EQ(x.t.non_manifold_edges, 0u);
+  EXPECT_EQ(x.t.non_manifold_vertices, 0u);
+  EXPECT_EQ(x.t.degenerate_faces, 0u) << describe(x);
+  EXPECT_EQ(x.t.duplicate_faces, 0u);
+  EXPECT_EQ(x.t.open_boundary_chains, 0u);
+  EXPECT_EQ(r.boundary_loops.size(), x.t.boundary_loops);
+  EXPECT_EQ(r.orientable, x.t.orientable);
+  if (x.t.orientable) {
+    EXPECT_TRUE(x.t.consistently_oriented);
+  }
+  EXPECT_EQ(r.diagnostics.points, n);
+  EXPECT_EQ(r.diagnostics.unused, n - x.used_count);
+  EXPECT_EQ(r.phi.size(), n);
+  EXPECT_EQ(r.is_boundary.size(), n);
+  EXPECT_EQ(r.normals.size(), 3 * n);
+  // Excluded points: sorted, distinct, in range, in no triangle, φ NaN only for them or degenerate.
+  EXPECT_TRUE(std::is_sorted(r.excluded.begin(), r.excluded.end()));
+  EXPECT_EQ(std::adjacent_find(r.excluded.begin(), r.excluded.end()), r.excluded.end());
+  for (index_t e : r.excluded) {
+    ASSERT_LT(e, n);
+    EXPECT_FALSE(x.used[e]) << "excluded point " << e << " is in the mesh";
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 p = in.point(i);
+    if (!p.allFinite()) {
+      EXPECT_TRUE(std::binary_search(r.excluded.begin(), r.excluded.end(), static_cast<index_t>(i))) << "non-finite point " << i;
+      EXPECT_TRUE(std::isnan(r.phi[i]));
+      EXPECT_FALSE(x.used[i]);
+    }
+  }
+}
+
+void expect_topology(const Outcome& x, std::int64_t chi, std::size_t loops, bool orientable, std::size_t components = 1) {
+  EXPECT_EQ(x.t.euler_characteristic, chi) << describe(x);
+  EXPECT_EQ(x.t.boundary_loops, loops);
+  EXPECT_EQ(x.t.orientable, orientable);
+  EXPECT_EQ(x.t.components, components);
+  EXPECT_EQ(x.t.isolated_vertices, x.r.mesh.vertex_count() - x.used_count);
+}
+
+// A point set with no surface at all: the answer is an empty mesh with every point accounted for.
+void expect_empty_result(const Outcome& x, std::size_t n) {
+  EXPECT_EQ(x.r.mesh.triangle_count(), 0u);
+  EXPECT_TRUE(x.r.boundary_loops.empty());
+  EXPECT_EQ(x.r.diagnostics.unused, n);
+  EXPECT_EQ(x.r.excluded.size(), n) << "every point of a surface-less input is excluded";
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tiny and empty inputs
+
+TEST(Robustness, EmptyInput) {
+  const std::vector<double> none;
+  const lfsrecon::PointView v(none.data(), 0);
+  const Outcome x = run(v);
+  expect_valid(x, v);
+  expect_empty_result(x, 0);
+  EXPECT_TRUE(x.r.mesh.vertices.empty());
+  EXPECT_TRUE(x.r.phi.empty());
+}
+
+TEST(Robustness, OneTwoThreePoints) {
+  const std::vector<double> xyz = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  for (std::size_t n = 1; n <= 3; ++n) {
+    SCOPED_TRACE(n);
+    const lfsrecon::PointView v(xyz.data(), n);
+    const Outcome x = run(v);
+    expect_valid(x, v);
+    // Below 3 points no stage runs; 3 points have only 2 neighbours each, a degenerate PCA
+    // neighbourhood by the φ stage's contract: no triangle, every point excluded.
+    expect_empty_result(x, n);
+    if (n == 3) {
+      EXPECT_EQ(x.r.diagnostics.degenerate, 3u);
+    }
+  }
+}
+
+TEST(Robustness, AllPointsIdentical) {
+  Pts p;
+  for (int i = 0; i < 500; ++i) p.add({0.3, -1.25, 5.0});
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_empty_result(x, p.size());
+  EXPECT_EQ(x.r.diagnostics.degenerate, p.size());
+  EXPECT_EQ(x.r.diagnostics.non_finite, 0u);
+}
+
+TEST(Robustness, AllPointsCollinear) {
+  Pts p;
+  for (int i = 0; i < 2000; ++i) {
+    const double t = i * 1e-3 + 3e-4 * hash01(static_cast<std::uint64_t>(i));
+    p.add(Vec3(1, 2, 3) + t * Vec3(0.3, -0.5, 0.8));
+  }
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_empty_result(x, p.size());
+  EXPECT_EQ(x.r.diagnostics.degenerate, p.size());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Duplicates
+
+// Positions used by the mesh: each distinct coordinate triple at most once.
+void expect_each_position_used_at_most_once(const Outcome& x, const Pts& p, std::size_t distinct) {
+  std::set<std::array<double, 3>> seen;
+  std::size_t twice = 0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (x.used[i] && !seen.insert({p.xyz[3 * i], p.xyz[3 * i + 1], p.xyz[3 * i + 2]}).second) ++twice;
+  EXPECT_EQ(twice, 0u) << "coincident points both used as mesh vertices";
+  EXPECT_GE(static_cast<double>(seen.size()), 0.99 * static_cast<double>(distinct));
+}
+
+Pts disk_twice() {
+  const Pts base = disk(0.03);
+  Pts p = base;
+  p.xyz.insert(p.xyz.end(), base.xyz.begin(), base.xyz.end());  // second copy appended as a block
+  return p;
+}
+
+TEST(Robustness, EveryPointDuplicatedTwice) {
+  const Pts p = disk_twice();
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 1, 1, true);
+}
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 8054 points = 4027 positions x 2): the
+// mesh is a valid disk but 17 positions are used by both of their copies (two coincident mesh
+// vertices in different triangles: the surface touches itself there); unused = 4010 < 4027. Stage:
+// reinsert, diagnostics.reinsert.duplicates = 4010 - the other 17 copies were inserted (inserted
+// 3879 + 165 sites = 4044 used) although a vertex at the same position was already in the mesh.
+TEST(Robustness, DISABLED_EveryPointDuplicatedTwiceUsesEachPositionOnce) {
+  const Pts p = disk_twice();
+  const Outcome x = run(p);
+  expect_each_position_used_at_most_once(x, p, p.size() / 2);
+  EXPECT_GE(x.r.diagnostics.unused, p.size() / 2) << describe(x);
+}
+
+Pts disk_ten_times() {
+  const Pts base = disk(0.04);
+  Pts p;
+  for (std::size_t i = 0; i < base.size(); ++i)
+    for (int c = 0; c < 10; ++c) p.add(base.p(i));  // copies interleaved
+  return p;
+}
+
+TEST(Robustness, EveryPointDuplicatedTenTimesIsValid) {
+  const Pts p = disk_ten_times();
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+}
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 22690 points = 2269 positions x 10):
+// empty mesh. Stage: lfs, diagnostics.degenerate = 22690 (all). With k = 16 the kNN row of a point
+// holds its 9 copies and 7 tied copies of its nearest other position, i.e. 2 distinct positions, so
+// every φ is degenerate; the graph is 2269 cliques of 10 copies (102105 edges), each clique one
+// site, certified pairs 0, reinsert locate_failures 22690. Coincident points need merging before
+// kNN.
+TEST(Robustness, DISABLED_EveryPointDuplicatedTenTimesGivesTheDisk) {
+  const Pts p = disk_ten_times();
+  const Outcome x = run(p);
+  expect_topology(x, 1, 1, true);
+  expect_each_position_used_at_most_once(x, p, p.size() / 10);
+  EXPECT_GE(x.r.diagnostics.unused, 9 * (p.size() / 10));
+}
+
+Pts disk_with_ulp_twins() {
+  const Pts base = disk(0.03);
+  Pts p = base;
+  for (std::size_t i = 0; i < base.size(); ++i) {
+    const Vec3 q = base.p(i);
+    p.add({std::nextafter(q[0], 2.0), std::nextafter(q[1], -2.0), std::nextafter(q[2], 2.0)});
+  }
+  return p;
+}
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; it passed with the reinsert_points.cpp
+// before the lead's 16:46 edit): 11 degenerate triangles (zero area: a point and its one-ulp twin
+// in one triangle) - mesh_topology.degenerate_faces = 11, otherwise a manifold disk (chi 1, 1
+// loop). Stage: reinsert (inserted 3874, duplicates 4013 - the twins it did recognise).
+TEST(Robustness, DISABLED_NearDuplicatesWithinOneUlp) {
+  const Pts p = disk_with_ulp_twins();
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 1, 1, true);
+}
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 4027 points + their one-ulp twins): 14
+// pairs have both the point and its twin as mesh vertices, in different triangles (the surface
+// touches itself there). Stage: reinsert (diagnostics.reinsert.duplicates = 4013 twins refused, 14
+// not).
+TEST(Robustness, DISABLED_NearDuplicatesWithinOneUlpUseOneOfEachPair) {
+  const Pts p = disk_with_ulp_twins();
+  const Outcome x = run(p);
+  const std::size_t half = p.size() / 2;
+  std::size_t both = 0;
+  for (std::size_t i = 0; i < half; ++i) both += x.used[i] && x.used[half + i];
+  EXPECT_EQ(both, 0u) << "a point and its one-ulp twin are both mesh vertices; " << describe(x);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Planar and lattice inputs
+
+TEST(Robustness, FlatSquareIsADisk) {
+  const Pts p = hex_patch(0, 1, 0, 1, 0.015, 0.3, 3, [](double u, double v) { return Vec3(u, v, 0); });
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 1, 1, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size()));
+  EXPECT_TRUE(x.r.excluded.empty());
+}
+
+// Square lattice: every lattice square has four co-circular corners (the Delaunay degeneracy).
+TEST(Robustness, CoCircularSquareLattice) {
+  const lfsrecon::LatticeFixture f = lfsrecon::lattice_on_disk(lfsrecon::LatticeKind::square, 0.02, 1.0);
+  const Outcome x = run(f.cloud.view());
+  expect_valid(x, f.cloud.view());
+  expect_topology(x, 1, 1, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(f.cloud.size()));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Non-finite coordinates
+
+TEST(Robustness, NanAndInfAreExcludedAndCounted) {
+  Pts p = disk(0.03);
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  std::vector<index_t> bad;
+  const double values[] = {nan, inf, -inf};
+  for (index_t i = 5, c = 0; i < p.size(); i += 97, ++c) {
+    p.xyz[3 * i + c % 3] = values[(c / 3) % 3];
+    if (c % 7 == 6) p.xyz[3 * i] = p.xyz[3 * i + 1] = p.xyz[3 * i + 2] = nan;
+    bad.push_back(i);
+  }
+  ASSERT_GE(bad.size(), 20u);
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  EXPECT_EQ(x.r.diagnostics.non_finite, bad.size());
+  EXPECT_EQ(x.r.diagnostics.degenerate, 0u);
+  EXPECT_EQ(x.r.excluded, bad);
+  expect_topology(x, 1, 1, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size() - bad.size()));
+}
+
+TEST(Robustness, NanInFloatInput) {
+  const Pts d = disk(0.04);
+  std::vector<float> f(d.xyz.begin(), d.xyz.end());
+  f[3 * 10 + 1] = std::numeric_limits<float>::quiet_NaN();
+  f[3 * 20 + 2] = -std::numeric_limits<float>::infinity();
+  const lfsrecon::PointView v(f.data(), f.size() / 3);
+  const Outcome x = run(v);
+  expect_valid(x, v);
+  EXPECT_EQ(x.r.diagnostics.non_finite, 2u);
+  EXPECT_EQ(x.r.excluded, (std::vector<index_t>{10, 20}));
+  expect_topology(x, 1, 1, true);
+}
+
+TEST(Robustness, AllPointsNonFinite) {
+  std::vector<double> xyz(3 * 100, std::numeric_limits<double>::quiet_NaN());
+  const lfsrecon::PointView v(xyz.data(), 100);
+  const Outcome x = run(v);
+  expect_valid(x, v);
+  expect_empty_result(x, 100);
+  EXPECT_EQ(x.r.diagnostics.non_finite, 100u);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Coordinates and scale
+
+// A sphere of radius 3 cm sampled at 1 mm, moved 1e7 (10 000 km) away from the origin.
+TEST(Robustness, OffsetByTenMillionWithMillimetreSpacing) {
+  Pts p = sphere(11000);
+  for (double& c : p.xyz) c = 1e7 + 0.03 * c;
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 2, 0, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size()));
+}
+
+class ScaleTest : public ::testing::TestWithParam<double> {};
+
+TEST_P(ScaleTest, SameTopology) {
+  const Pts ref = sphere(8000);
+  Pts p = ref;
+  for (double& c : p.xyz) c *= GetParam();
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 2, 0, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size()));
+}
+
+// Scaling by a power of two is exact in floating point, so the scale-free φ stage must give exactly
+// s·φ, the same normals and flags. (The mesh itself may differ: the subsample's priorities hash
+// the coordinates' bit patterns, which the scaling changes.)
+TEST_P(ScaleTest, PowerOfTwoScaleScalesPhiExactly) {
+  const double s = std::exp2(std::round(std::log2(GetParam())));
+  const Pts ref = sphere(8000);
+  Pts p = ref;
+  for (double& c : p.xyz) c *= s;
+  const Outcome a = run(ref), b = run(p);
+  expect_valid(b, p.view());
+  std::size_t phi_diff = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) phi_diff += !(b.r.phi[i] == s * a.r.phi[i]);
+  EXPECT_EQ(phi_diff, 0u) << "scale " << s;
+  EXPECT_EQ(a.r.normals, b.r.normals);
+  EXPECT_EQ(a.r.is_boundary, b.r.is_boundary);
+  EXPECT_EQ(a.r.mesh.triangle_count(), b.r.mesh.triangle_count());
+}
+
+INSTANTIATE_TEST_SUITE_P(Robustness, ScaleTest, ::testing::Values(1e-6, 1e6));
+
+// ---------------------------------------------------------------------------------------------
+// Sampling density and quality
+
+// Density varying 1000:1 over one planar sheet: a hexagonal grid in w = u + iv mapped by the
+// conformal map z = exp(w), so the triangles keep their shape while the spacing grows by sqrt(1000).
+TEST(Robustness, DensityVarying1000To1) {
+  const double umax = 0.5 * std::log(1000.0);
+  const Pts p = hex_patch(0, umax, 0, 1.2, 0.02, 0.3, 11, [](double u, double v) {
+    return Vec3(std::exp(u) * std::cos(v), std::exp(u) * std::sin(v), 0);
+  });
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 1, 1, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size()));
+}
+
+// Radial noise uniform in [-a, a] spacings (a = 0.25, 0.5) on a sphere.
+class NoiseTest : public ::testing::TestWithParam<double> {};
+TEST_P(NoiseTest, SphereStaysASphere) {
+  const std::size_t n = 8000;
+  Pts p = sphere(n);
+  const double h = std::sqrt(4 * std::numbers::pi / static_cast<double>(n)) * 0.93;  // ~ mean NN distance
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 q = p.p(i) * (1.0 + GetParam() * h * (2 * hash01(777 + i) - 1));
+    for (int d = 0; d < 3; ++d) p.xyz[3 * i + static_cast<std::size_t>(d)] = q[d];
+  }
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 2, 0, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(n));
+}
+INSTANTIATE_TEST_SUITE_P(Robustness, NoiseTest, ::testing::Values(0.25, 0.5));
+
+// ---------------------------------------------------------------------------------------------
+// Outliers
+
+lfsrecon::SurfaceSample sphere_with_outliers(double fraction) {
+  lfsrecon::SampleOptions o;
+  o.n = 8000;
+  o.sampling = lfsrecon::Sampling::blue;
+  o.outliers = fraction;
+  o.seed = 5;
+  o.compute_sampling_radius = false;
+  return lfsrecon::sample_surface({lfsrecon::Shape::sphere}, o);
+}
+
+std::size_t outliers_in_mesh(const Outcome& x, const lfsrecon::SurfaceSample& s) {
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < s.outlier.size(); ++i) k += s.outlier[i] && x.used[i];
+  return k;
+}
+
+class OutlierTest : public ::testing::TestWithParam<double> {};
+TEST_P(OutlierTest, Manifold) {
+  const lfsrecon::SurfaceSample s = sphere_with_outliers(GetParam());
+  const Outcome x = run(s.cloud.view());
+  expect_valid(x, s.cloud.view());
+  EXPECT_GE(x.r.diagnostics.unused, static_cast<std::size_t>(std::count(s.outlier.begin(), s.outlier.end(), 1)) - outliers_in_mesh(x, s));
+}
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 8000 blue-noise sphere points + 80 / 400
+// / 800 outliers): the mesh is manifold but a disk (chi 1, 1 boundary loop) instead of a sphere,
+// with 76 of 80 / 396 of 400 / 785 of 800 outliers as vertices. Stage: graph. An outlier's φ is
+// large (its cell is bounded only by far surface points), so under the max rule its ball joins it
+// to thousands of points (graph max_degree 5483 / 4728 / 4912); the 3-hop-stable subsample then
+// keeps only 20 / 7 / 5 sites (about 165 without outliers), 28 / 2 / 1 site triangles, and
+// reinsertion inserts nearly everything into that coarse mesh.
+TEST_P(OutlierTest, DISABLED_TopologyAndOutliersLeftOut) {
+  const lfsrecon::SurfaceSample s = sphere_with_outliers(GetParam());
+  const Outcome x = run(s.cloud.view());
+  expect_topology(x, 2, 0, true);
+  EXPECT_EQ(outliers_in_mesh(x, s), 0u) << describe(x);
+}
+INSTANTIATE_TEST_SUITE_P(Robustness, OutlierTest, ::testing::Values(0.01, 0.05, 0.10));
+
+Pts sphere_and_far_outlier() {
+  Pts p = sphere(8000);
+  p.add({1000.0, 0.5, -0.25});
+  return p;
+}
+
+TEST(Robustness, OneFarOutlierIsValid) {
+  const Pts p = sphere_and_far_outlier();
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  EXPECT_FALSE(x.used[p.size() - 1]);
+}
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 8000 sphere points + one point 1000
+// radii away): empty mesh. Stage: graph. The outlier's φ is about its distance to the sphere, so
+// under the max rule its ball joins it to every sphere point (graph max_degree 8000): the graph has
+// diameter 2, the 3-hop-stable subsample keeps a single site (voronoi max_region 8001), no site
+// triangle, and reinsertion reports 8001 locate_failures.
+TEST(Robustness, DISABLED_OneFarOutlierLeavesTheSphere) {
+  const Pts p = sphere_and_far_outlier();
+  const Outcome x = run(p);
+  expect_topology(x, 2, 0, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size() - 1));
+}
+
+// ---------------------------------------------------------------------------------------------
+// k against n
+
+// k >= n: every point's row is all the others (clamped to n - 1 <= 96, the φ stage's limit); the
+// small tilted square (76 points, 8 spacings across) is still a disk.
+TEST(Robustness, KAtLeastNOnASmallPatch) {
+  const Pts p = hex_patch(0, 0.4, 0, 0.4, 0.05, 0.2, 13, [](double u, double v) { return Vec3(u, v, 0.1 * u); });
+  ASSERT_LE(p.size(), 97u);
+  for (std::size_t k : {p.size() - 1, p.size(), p.size() + 5, std::size_t{200}}) {
+    SCOPED_TRACE(k);
+    lfsrecon::ReconstructOptions o;
+    o.knn.k = k;
+    const Outcome x = run(p, o);
+    expect_valid(x, p.view());
+    expect_topology(x, 1, 1, true);
+    EXPECT_EQ(x.used_count, p.size());
+  }
+}
+
+// k beyond what the φ stage supports (96) after clamping to n - 1: an option out of range.
+TEST(Robustness, KAboveTheCellLimitIsAnError) {
+  const Pts p = disk(0.1);
+  ASSERT_GT(p.size(), 200u);
+  lfsrecon::ReconstructOptions o;
+  o.knn.k = 200;
+  try {
+    (void)lfsrecon::reconstruct(p.view(), o);
+    FAIL() << "no error for k = 200";
+  } catch (const lfsrecon::Error& e) {
+    EXPECT_EQ(e.code(), lfsrecon::ErrorCode::invalid_argument);
+    EXPECT_NE(std::string(e.what()).find("k"), std::string::npos);
+  }
+}
+
+TEST(Robustness, KBelowTwoIsAnError) {
+  const Pts p = disk(0.1);
+  for (std::size_t k : {std::size_t{0}, std::size_t{1}}) {
+    lfsrecon::ReconstructOptions o;
+    o.knn.k = k;
+    try {
+      (void)lfsrecon::reconstruct(p.view(), o);
+      ADD_FAILURE() << "no error for k = " << k;
+    } catch (const lfsrecon::Error& e) {
+      EXPECT_EQ(e.code(), lfsrecon::ErrorCode::invalid_argument) << "k = " << k;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Inputs that are not a 2-manifold sample
+
+// Two perpendicular squares crossing along the x axis: no manifold is right, any manifold answer
+// (with more boundary) is acceptable.
+TEST(Robustness, TwoSheetsCrossing) {
+  Pts p = hex_patch(-1, 1, -1, 1, 0.04, 0.3, 17, [](double u, double v) { return Vec3(u, v, 0); });
+  const Pts q = hex_patch(-1, 1, -1, 1, 0.04, 0.3, 19, [](double u, double v) { return Vec3(u + 0.013, 0, v + 0.007); });
+  p.xyz.insert(p.xyz.end(), q.xyz.begin(), q.xyz.end());
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  EXPECT_GT(x.r.mesh.triangle_count(), p.size() / 2);
+}
+
+// The closed surface of a 2 x 2 plate whose thickness is half the spacing: no valid closed
+// reconstruction exists at this sampling; the outcome asserted is a manifold without degenerate
+// triangles (the two faces merge into a disk, acceptable here). (It failed with one degenerate
+// triangle in the reinsertion of 16:46-17:38; passes since 18:10.)
+TEST(Robustness, ThinPlateThinnerThanSpacing) {
+  const double h = 0.03, t = 0.5 * h;
+  Pts p = hex_patch(-1, 1, -1, 1, h, 0.3, 23, [](double u, double v) { return Vec3(u, v, 0); });
+  const Pts top = hex_patch(-1, 1, -1, 1, h, 0.3, 29, [&](double u, double v) { return Vec3(u, v, t); });
+  p.xyz.insert(p.xyz.end(), top.xyz.begin(), top.xyz.end());
+  const int m = static_cast<int>(2.0 / h);
+  for (int i = 0; i < m; ++i) {  // one row around the rim at mid-height
+    const double s = -1 + (i + 0.5) * 2.0 / m;
+    p.add({s, -1, t / 2});
+    p.add({s, 1, t / 2});
+    p.add({-1, s, t / 2});
+    p.add({1, s, t / 2});
+  }
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  EXPECT_GT(x.r.mesh.triangle_count(), p.size() / 2);
+}
+
+// A square sheet folded along the y axis so that the two halves meet at a dihedral angle of
+// `dihedral` degrees (180: flat).
+Pts creased_sheet(double dihedral, double h) {
+  const double a = (180.0 - dihedral) * std::numbers::pi / 180.0;
+  return hex_patch(-1, 1, -1, 1, h, 0.3, 31, [a](double u, double v) {
+    return u <= 0 ? Vec3(u, v, 0) : Vec3(u * std::cos(a), v, u * std::sin(a));
+  });
+}
+
+class CreaseTest : public ::testing::TestWithParam<double> {};
+TEST_P(CreaseTest, Manifold) {
+  const Pts p = creased_sheet(GetParam(), 0.025);
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+}
+INSTANTIATE_TEST_SUITE_P(Robustness, CreaseTest, ::testing::Values(90.0, 10.0));
+
+void expect_creased_disk(double dihedral) {
+  const Pts p = creased_sheet(dihedral, 0.025);
+  const Outcome x = run(p);
+  expect_topology(x, 1, 1, true);
+  EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size()));
+}
+
+TEST(Robustness, Crease90DegreesIsADisk) { expect_creased_disk(90.0); }
+
+// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 7411 points, spacing 0.025): manifold,
+// one boundary loop, one component, but chi = -1 instead of 1 (one handle, presumably triangles
+// bridging the two halves where they are closer than a few spacings near the fold). The diagnostics
+// do not isolate the stage: 248 sites, 720 certified pairs, 403 site triangles in 1 component, no
+// unfilled hole, 2 isolated sites; reinsertion: inserted 7157, locate_failures 8.
+TEST(Robustness, DISABLED_Crease10DegreesIsADisk) { expect_creased_disk(10.0); }
+
+}  // namespace
