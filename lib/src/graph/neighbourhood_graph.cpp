@@ -21,11 +21,9 @@
 #include <tbb/parallel_reduce.h>
 #include <tbb/parallel_sort.h>
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 
 #include "lfsrecon/core/error.hpp"
+#include "../core/memory_layout.hpp"
 
 
 namespace lfsrecon {
@@ -60,32 +58,6 @@ inline bool row_contains(std::span<const index_t> row, index_t v) noexcept {
     if (u == v) return true;
   }
   return false;
-}
-
-// Spreads the low 21 bits of v to every third bit (Morton interleave helper).
-inline std::uint64_t spread3(std::uint64_t v) noexcept {
-  v &= 0x1fffffULL;
-  v = (v | (v << 32)) & 0x1f00000000ffffULL;
-  v = (v | (v << 16)) & 0x1f0000ff0000ffULL;
-  v = (v | (v << 8)) & 0x100f00f00f00f00fULL;
-  v = (v | (v << 4)) & 0x10c30c30c30c30c3ULL;
-  v = (v | (v << 2)) & 0x1249249249249249ULL;
-  return v;
-}
-
-// Marks the 2 MiB-aligned interior of [p, p + bytes) as a transparent-huge-page candidate before
-// it is first touched: in "madvise" THP mode this cuts the first-touch page faults of the big
-// arrays by up to 512x (they cost more than the graph itself on a virtual machine). Advisory: a
-// refusal changes nothing.
-void advise_huge_pages(void* p, std::size_t bytes) noexcept {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  constexpr std::uintptr_t huge = std::uintptr_t{1} << 21;
-  const auto begin = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
-  const auto end = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(huge - 1);
-  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)p, (void)bytes;
-#endif
 }
 
 template <class T>
@@ -146,8 +118,8 @@ class MortonGrid {
     resize_huge(tmp, n, std::uint64_t{0});
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        const std::uint64_t code = (spread3(cell(sites[i].x, 0)) << 2) | (spread3(cell(sites[i].y, 1)) << 1) |
-                                   spread3(cell(sites[i].z, 2));
+        const std::uint64_t code = (spread21(cell(sites[i].x, 0)) << 2) | (spread21(cell(sites[i].y, 1)) << 1) |
+                                   spread21(cell(sites[i].z, 2));
         keys_[i] = (code << idx_bits_) | static_cast<std::uint64_t>(i);
       }
     });
@@ -220,7 +192,7 @@ class MortonGrid {
     for (std::uint64_t cx = lo[0] >> shift; cx <= hi[0] >> shift; ++cx) {
       for (std::uint64_t cy = lo[1] >> shift; cy <= hi[1] >> shift; ++cy) {
         for (std::uint64_t cz = lo[2] >> shift; cz <= hi[2] >> shift; ++cz) {
-          prefixes[m++] = (spread3(cx) << 2) | (spread3(cy) << 1) | spread3(cz);
+          prefixes[m++] = (spread21(cx) << 2) | (spread21(cy) << 1) | spread21(cz);
         }
       }
     }

@@ -11,9 +11,6 @@
 #include <limits>
 #include <string>
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -22,6 +19,7 @@
 #include "lfsrecon/core/point_view.hpp"
 #include "lfsrecon/core/types.hpp"
 #include "lfsrecon/knn/knn.hpp"
+#include "../core/memory_layout.hpp"
 
 namespace lfsrecon::detail {
 
@@ -80,16 +78,6 @@ inline void check_knn_input(const PointView& points, const char* who) {
 /// reserved first and advised as transparent-huge-page candidates before the (serial) fill, which
 /// cuts the first-touch page faults of the n*k*12-byte output by up to 512x where THP is in
 /// "madvise" mode; a refused advice changes nothing.
-inline void advise_huge_pages(void* p, std::size_t bytes) noexcept {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  constexpr std::uintptr_t huge = std::uintptr_t{1} << 21;
-  const auto begin = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
-  const auto end = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(huge - 1);
-  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)p, (void)bytes;
-#endif
-}
 
 inline KnnResult make_knn_result(std::size_t n, std::size_t k) {
   KnnResult r;

@@ -115,17 +115,6 @@ void query_one(const Tree& tree, std::size_t n, std::size_t k, std::uint32_t sel
   for (std::size_t j = 0; j < take; ++j) out_d[j] = s.cand[j].first, out_i[j] = s.cand[j].second;
 }
 
-// Morton code of 21-bit quantised coordinates (bit i of x goes to bit 3i).
-[[nodiscard]] std::uint64_t spread21(std::uint64_t v) noexcept {
-  v &= 0x1fffff;
-  v = (v | v << 32) & 0x1f00000000ffffULL;
-  v = (v | v << 16) & 0x1f0000ff0000ffULL;
-  v = (v | v << 8) & 0x100f00f00f00f00fULL;
-  v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
-  v = (v | v << 2) & 0x1249249249249249ULL;
-  return v;
-}
-
 template <typename T>
 KnnResult kdtree_impl(const PointView& points, const KnnKdtreeOptions& options) {
   const std::size_t n = points.size(), k = options.k;

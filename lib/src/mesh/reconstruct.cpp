@@ -10,6 +10,7 @@
 #include <limits>
 
 #include "lfsrecon/core/error.hpp"
+#include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
 
 namespace lfsrecon {
 namespace {
@@ -19,8 +20,11 @@ struct StagePlan {
   const char* name;
   double weight;
 };
-constexpr StagePlan kStages[] = {{"knn", 0.30}, {"lfs", 0.20}, {"graph", 0.12}, {"subsample", 0.06},
-                                 {"voronoi", 0.05}, {"adjacency", 0.05}, {"faces", 0.07}, {"reinsert", 0.15}};
+// Shares of the time, measured (1e6 blue-noise torus, 2 threads, 2026-12-13: knn 0.74 s, lfs
+// 0.55, graph 0.35, subsample 0.31, voronoi 0.21, adjacency 0.24, faces 0.15, reinsert 2.45 of
+// 5.0 s), so that a progress bar's time-left estimate is not off by the reinsertion's share.
+constexpr StagePlan kStages[] = {{"knn", 0.15}, {"lfs", 0.11}, {"graph", 0.07}, {"subsample", 0.06},
+                                 {"voronoi", 0.04}, {"adjacency", 0.05}, {"faces", 0.03}, {"reinsert", 0.49}};
 
 class StageRunner {
  public:
@@ -97,6 +101,12 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
 
   KnnOptions knn_options = options.knn;
   knn_options.k = std::min<std::size_t>(knn_options.k, n - 1);
+  // k >= n means "all the other points"; what the φ stage cannot take is named by its option.
+  if (knn_options.k < 2 || knn_options.k > static_cast<std::size_t>(kMaxCellNeighbours))
+    throw Error(ErrorCode::invalid_argument,
+                "reconstruct: options.knn.k = " + std::to_string(options.knn.k) + " (" + std::to_string(knn_options.k) +
+                    " after clamping to n - 1) is outside [2, " + std::to_string(kMaxCellNeighbours) +
+                    "], the neighbours of each point's restricted Voronoi cell");
   const KnnResult knn = runner.run(0, [&] { return all_knn(points, knn_options); });
   LfsResult lfs = runner.run(1, [&] { return estimate_lfs(points, knn, options.lfs); });
   out.diagnostics.lfs = lfs.diagnostics;

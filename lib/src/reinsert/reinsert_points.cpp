@@ -14,6 +14,7 @@
 
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/subsample/hop_stable_subsample.hpp"
+#include "../core/memory_layout.hpp"
 #include <tbb/parallel_sort.h>
 
 namespace lfsrecon {
@@ -216,6 +217,16 @@ class FlipMesh {
       ++d.flips_refused_existing;
       return false;
     }
+    apply_flip(t, k, u, ku);
+    ++d.flips;
+    u_out = u;
+    return true;
+  }
+
+  // Replaces (x, y) of t = (x, y, p) | u = (y, x, w) (edge slots k in t, ku in u, opposite
+  // directions) by (p, w): t becomes (p, x, w), u becomes (w, y, p); adjacency and vt follow.
+  void apply_flip(index_t t, int k, index_t u, int ku) {
+    const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3], w = T[u][(ku + 2) % 3];
     const index_t a_yp = A[t][(k + 1) % 3], a_px = A[t][(k + 2) % 3];
     const index_t a_xw = A[u][(ku + 1) % 3], a_wy = A[u][(ku + 2) % 3];
     T[t] = {p, x, w};
@@ -228,9 +239,6 @@ class FlipMesh {
     vt[p] = t;
     vt[w] = t;
     vt[y] = u;
-    ++d.flips;
-    u_out = u;
-    return true;
   }
 
   // Lawson legalisation around the new vertex p: stack of triangles whose edge opposite p is checked.
@@ -317,18 +325,7 @@ class FlipMesh {
         for (const index_t v : tr) ok = ok && std::fabs(tn.dot(nrm(v))) >= 0.5 * len * nrm(v).norm();
       }
       if (!ok) continue;
-      const index_t a_yp = A[t][(k + 1) % 3], a_px = A[t][(k + 2) % 3];
-      const index_t a_xw = A[u][(ku + 1) % 3], a_wy = A[u][(ku + 2) % 3];
-      T[t] = t1;
-      A[t] = {a_px, a_xw, u};
-      T[u] = t2;
-      A[u] = {a_wy, a_yp, t};
-      relink(a_xw, x, w, u, t);
-      relink(a_yp, y, p, t, u);
-      vt[x] = t;
-      vt[p] = t;
-      vt[w] = t;
-      vt[y] = u;
+      apply_flip(t, k, u, ku);
       ++flips;
       // The quad's outer edges may now be flippable.
       for (int e = 0; e < 3; ++e) {
@@ -939,20 +936,11 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
     for (const index_t v : owners) lo = lo.cwiseMin(mesh.P[v]), hi = hi.cwiseMax(mesh.P[v]);
     const Vec3 ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
-    auto spread = [](std::uint64_t x) {
-      x &= 0x1fffff;
-      x = (x | x << 32) & 0x1f00000000ffffULL;
-      x = (x | x << 16) & 0x1f0000ff0000ffULL;
-      x = (x | x << 8) & 0x100f00f00f00f00fULL;
-      x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
-      x = (x | x << 2) & 0x1249249249249249ULL;
-      return x;
-    };
     auto morton = [&](index_t v) {
       std::uint64_t code = 0;
       for (int c = 0; c < 3; ++c) {
         const double f = std::clamp((mesh.P[v][c] - lo[c]) / ext[c], 0.0, 1.0);
-        code |= spread(static_cast<std::uint64_t>(f * 2097151.0)) << c;
+        code |= detail::spread21(static_cast<std::uint64_t>(f * 2097151.0)) << c;
       }
       return code;
     };
