@@ -25,18 +25,20 @@
 // first and on the final mesh last, so a planar sample gives its Delaunay triangulation. Given the
 // PCA normals, the fold test of a quad next to the boundary is theirs (convex quad in their
 // tangent plane, new triangles within 60 degrees of them), not the triangles' own normals, which
-// there belong to slivers. Then edges that are no graph edge are flipped away where a single flip can, and the
-// boundary is carved: boundary triangles with a long boundary edge (chords over concave stretches)
+// there belong to slivers. Then edges that are no graph edge are flipped away where a single flip
+// can, and the boundary is carved: boundary triangles with a long boundary edge (chords over concave stretches)
 // or a flat apex are peeled while that keeps the mesh manifold and every point used.
-// Splits, attachments and flips keep the mesh an oriented manifold (the orientation of the site
-// mesh is inherited), the Euler characteristic and the number of boundary loops unchanged.
+// Splits, attachments and flips keep the mesh an oriented manifold (the site mesh is re-oriented
+// breadth-first from its first triangle in key order, which keeps the orientation of an orientable
+// component), the Euler characteristic and the number of boundary loops unchanged.
 //
 // Order: points sorted by (Morton code of the site, hop, point key) - region by region, centre
 // out; code and keys come from the coordinates, so the input order does not matter. Sequential and
 // deterministic [the region-parallel variant of pipeline.md §2.7 is not implemented]; points whose
 // walk fails are retried after the others (three rounds; the last may attach where the mesh
 // already folds rather than leave the point out).
-// Complexity: O(n) expected (O(1) walk and flips per point; the order is two counting sorts).
+// Complexity: O(n log n) for the order (one parallel sort by key, two counting sorts), O(n)
+// expected for the insertions (O(1) walk and flips per point).
 // Memory: positions copy + 3 index triples per triangle + one triangle per vertex.
 // Thread-safety: reentrant; sequential.
 #pragma once
@@ -100,7 +102,9 @@ struct ReconstructedMesh {
   ReinsertDiagnostics diagnostics;
 };
 
-/// `graph`, `owner`, `hop` as produced by steps 2 and 4 (size n); `site_mesh` from step 6.
+/// `graph`, `owner`, `hop` as produced by steps 2 and 4 (size n); `site_mesh` from step 6;
+/// `normals`: the φ stage's 3n PCA normals (unoriented), used by the fold tests next to the
+/// boundary and the long-edge repair (empty: the triangles' own normals are used, no repair).
 /// Throws Error(invalid_argument) on size mismatches, a triangle index >= n, or an owner >= n (or
 /// with an infinite hop).
 ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
