@@ -15,6 +15,7 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <tbb/task_arena.h>
@@ -115,20 +116,27 @@ INSTANTIATE_TEST_SUITE_P(Determinism, ThreadCounts, ::testing::Values(0, 1, 2), 
 
 class Shuffle : public ::testing::TestWithParam<int> {};
 
+// The cloud with its points in a seeded random order: shuffled point i is original point perm[i].
+std::pair<std::vector<index_t>, lfsrecon::PointCloud> shuffled(const lfsrecon::PointCloud& c, int which) {
+  const std::size_t n = c.size();
+  std::vector<index_t> perm(n);
+  std::iota(perm.begin(), perm.end(), index_t{0});
+  std::mt19937_64 rng(42 + static_cast<unsigned>(which));
+  std::shuffle(perm.begin(), perm.end(), rng);
+  lfsrecon::PointCloud s;
+  s.xyz.resize(3 * n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t d = 0; d < 3; ++d) s.xyz[3 * i + d] = c.xyz[3 * perm[i] + d];
+  return {std::move(perm), std::move(s)};
+}
+
 // Shuffled input: the shuffled point i is the original point perm[i]. Triangles mapped back through
 // perm must form the same set; φ, normals and flags must follow their points; every stage's counts
 // must agree (the first that differs names the stage that depends on the input order).
 TEST_P(Shuffle, ShuffledInputGivesTheSameMesh) {
   const lfsrecon::PointCloud& c = input_for(GetParam());
   const std::size_t n = c.size();
-  std::vector<index_t> perm(n);
-  std::iota(perm.begin(), perm.end(), index_t{0});
-  std::mt19937_64 rng(42 + static_cast<unsigned>(GetParam()));
-  std::shuffle(perm.begin(), perm.end(), rng);
-  lfsrecon::PointCloud s;
-  s.xyz.resize(3 * n);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t d = 0; d < 3; ++d) s.xyz[3 * i + d] = c.xyz[3 * perm[i] + d];
+  const auto [perm, s] = shuffled(c, GetParam());
 
   const lfsrecon::Reconstruction a = in_arena(2, c), b = in_arena(2, s);
   auto canonical = [](std::vector<std::array<index_t, 3>> t) {
@@ -183,15 +191,7 @@ TEST_P(Shuffle, ShuffledInputGivesTheSameMesh) {
 TEST_P(Shuffle, ShuffledInputGivesTheSameOrientation) {
   const lfsrecon::PointCloud& c = input_for(GetParam());
   if (GetParam() == 2) GTEST_SKIP() << "the Moebius strip has no orientation";
-  const std::size_t n = c.size();
-  std::vector<index_t> perm(n);
-  std::iota(perm.begin(), perm.end(), index_t{0});
-  std::mt19937_64 rng(42 + static_cast<unsigned>(GetParam()));
-  std::shuffle(perm.begin(), perm.end(), rng);
-  lfsrecon::PointCloud s;
-  s.xyz.resize(3 * n);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t d = 0; d < 3; ++d) s.xyz[3 * i + d] = c.xyz[3 * perm[i] + d];
+  const auto [perm, s] = shuffled(c, GetParam());
   const lfsrecon::Reconstruction a = in_arena(2, c), b = in_arena(2, s);
   auto rotated = [](std::array<index_t, 3> x) {
     std::rotate(x.begin(), std::min_element(x.begin(), x.end()), x.end());
