@@ -190,18 +190,30 @@ TEST_P(Outliers, Manifold) {
   expect_manifold(x);
 }
 
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 50k blue-noise points + 500 outliers):
-// the mesh is manifold but takes in most outliers as vertices, and on the Möbius strip has the
-// wrong topology:
-//   sphere:  479 of 500 outliers in the mesh, unused 345 (topology right: chi 2), graph max_degree
-//               9095, 9 sites, 10 site triangles, 345 reinsert locate_failures
-//   disk:    500 of 500 outliers in the mesh, unused 0 (topology right: chi 1, 1 loop), graph
-//               max_degree 831, 1053 sites
-//   Möbius:  487 of 500 outliers in the mesh, unused 71, chi 1 and orientable instead of chi 0,
-//               non-orientable; graph max_degree 8535, 7 sites, 1 site triangle, 71 locate_failures
-// Stage: graph - an outlier's φ is large (its cell is bounded only by far surface points), so under
-// the max rule its ball joins it to thousands of surface points and the hop-stable subsample
-// collapses to a handful of sites; reinsertion then puts the outliers into the mesh.
+// With 1% outliers the cleaning stage (clean/clean_points.hpp) reports most of them and the mesh
+// has the shape's topology; no surface point is reported (at most the outliers' count) and 99% of
+// the surface points are used. (Failed before the cleaning stage: graph max_degree in the
+// thousands, 7-9 sites, the outliers in the mesh and the Möbius strip's topology wrong.)
+TEST_P(Outliers, TheShapesTopologyAndOutliersReported) {
+  const Outcome x = run(GetParam());
+  expect_manifold(x);
+  expect_topology(x);
+  EXPECT_GT(x.r.diagnostics.outliers, 0u) << describe(x);
+  EXPECT_LE(x.r.diagnostics.outliers, x.outliers);
+  EXPECT_GE(static_cast<double>(x.surface_used), 0.99 * static_cast<double>(kNoisePoints));
+}
+
+// FAILS (measured 2026-12-13 20:40, with the cleaning stage; 50k blue-noise points + 500
+// outliers): the topology is right (sphere chi 2; disk chi 1, 1 loop; Möbius chi 0, 1 loop,
+// non-orientable) and at most 3 surface points unused, but outliers remain mesh vertices:
+//   sphere:  486 reported (no false positive), 14 in the mesh: 6 more than one spacing from the
+//            nearest surface sample (at most 7.2)
+//   disk:    212 reported, 288 in the mesh - the disk's bounding box is flat, so the outliers lie
+//            in its plane and most of those inside the disk are extra surface samples (median
+//            0.48 spacings from the nearest one); 18 are more than a spacing from any sample
+//   Möbius:  493 reported, 7 in the mesh: 2 more than one spacing away (at most 4.1)
+// Stage: clean - near-surface outliers are indistinguishable from noise, and clumps of outliers
+// hide one another from both criteria (see clean_points.cpp).
 TEST_P(Outliers, DISABLED_TheShapesTopologyAndNoOutlierInTheMesh) {
   const Outcome x = run(GetParam());
   expect_topology(x);

@@ -211,13 +211,16 @@ TEST(Robustness, OneTwoThreePoints) {
   }
 }
 
+// 500 copies of one point: the cleaning merges them into one representative (499 duplicates),
+// too few points for any stage to run; every point is excluded.
 TEST(Robustness, AllPointsIdentical) {
   Pts p;
   for (int i = 0; i < 500; ++i) p.add({0.3, -1.25, 5.0});
   const Outcome x = run(p);
   expect_valid(x, p.view());
   expect_empty_result(x, p.size());
-  EXPECT_EQ(x.r.diagnostics.degenerate, p.size());
+  EXPECT_EQ(x.r.diagnostics.duplicates, p.size() - 1);
+  EXPECT_EQ(x.r.diagnostics.outliers, 0u);
   EXPECT_EQ(x.r.diagnostics.non_finite, 0u);
 }
 
@@ -260,16 +263,17 @@ TEST(Robustness, EveryPointDuplicatedTwice) {
   expect_topology(x, 1, 1, true);
 }
 
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 8054 points = 4027 positions x 2): the
-// mesh is a valid disk but 17 positions are used by both of their copies (two coincident mesh
-// vertices in different triangles: the surface touches itself there); unused = 4010 < 4027. Stage:
-// reinsert, diagnostics.reinsert.duplicates = 4010 - the other 17 copies were inserted (inserted
-// 3879 + 165 sites = 4044 used) although a vertex at the same position was already in the mesh.
-TEST(Robustness, DISABLED_EveryPointDuplicatedTwiceUsesEachPositionOnce) {
+// 8054 points = 4027 positions x 2: each position is used by at most one of its copies (two
+// coincident mesh vertices in different triangles would make the surface touch itself), and the
+// merged copies are counted as duplicates and excluded. (Failed before the cleaning stage: 17
+// positions used by both copies.)
+TEST(Robustness, EveryPointDuplicatedTwiceUsesEachPositionOnce) {
   const Pts p = disk_twice();
   const Outcome x = run(p);
   expect_each_position_used_at_most_once(x, p, p.size() / 2);
   EXPECT_GE(x.r.diagnostics.unused, p.size() / 2) << describe(x);
+  EXPECT_EQ(x.r.diagnostics.duplicates, p.size() / 2);
+  EXPECT_GE(x.r.excluded.size(), p.size() / 2);
 }
 
 Pts disk_ten_times() {
@@ -286,18 +290,18 @@ TEST(Robustness, EveryPointDuplicatedTenTimesIsValid) {
   expect_valid(x, p.view());
 }
 
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 22690 points = 2269 positions x 10):
-// empty mesh. Stage: lfs, diagnostics.degenerate = 22690 (all). With k = 16 the kNN row of a point
-// holds its 9 copies and 7 tied copies of its nearest other position, i.e. 2 distinct positions, so
-// every φ is degenerate; the graph is 2269 cliques of 10 copies (102105 edges), each clique one
-// site, certified pairs 0, reinsert locate_failures 22690. Coincident points need merging before
-// kNN.
-TEST(Robustness, DISABLED_EveryPointDuplicatedTenTimesGivesTheDisk) {
+// 22690 points = 2269 positions x 10, copies interleaved: the disk, each position used once, the
+// other nine copies counted as duplicates. (Failed before the cleaning stage with an empty mesh:
+// ten copies filled the k = 16 kNN rows with ties, so every φ was degenerate; the copies are now
+// merged by hashing before kNN.)
+TEST(Robustness, EveryPointDuplicatedTenTimesGivesTheDisk) {
   const Pts p = disk_ten_times();
   const Outcome x = run(p);
   expect_topology(x, 1, 1, true);
   expect_each_position_used_at_most_once(x, p, p.size() / 10);
   EXPECT_GE(x.r.diagnostics.unused, 9 * (p.size() / 10));
+  EXPECT_EQ(x.r.diagnostics.duplicates, 9 * (p.size() / 10));
+  EXPECT_EQ(x.r.diagnostics.clean.exact_duplicates, 9 * (p.size() / 10));
 }
 
 Pts disk_with_ulp_twins() {
@@ -310,22 +314,21 @@ Pts disk_with_ulp_twins() {
   return p;
 }
 
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; it passed with the reinsert_points.cpp
-// before the lead's 16:46 edit): 11 degenerate triangles (zero area: a point and its one-ulp twin
-// in one triangle) - mesh_topology.degenerate_faces = 11, otherwise a manifold disk (chi 1, 1
-// loop). Stage: reinsert (inserted 3874, duplicates 4013 - the twins it did recognise).
-TEST(Robustness, DISABLED_NearDuplicatesWithinOneUlp) {
+// 4027 points and their one-ulp twins (each coordinate moved by one ulp): a valid disk without
+// zero-area triangles. (Failed before the cleaning stage: 11 degenerate triangles, a point and
+// its twin in one triangle.)
+TEST(Robustness, NearDuplicatesWithinOneUlp) {
   const Pts p = disk_with_ulp_twins();
   const Outcome x = run(p);
   expect_valid(x, p.view());
   expect_topology(x, 1, 1, true);
+  EXPECT_EQ(x.r.diagnostics.duplicates, p.size() / 2);
+  EXPECT_EQ(x.r.diagnostics.clean.near_duplicates, p.size() / 2);
 }
 
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 4027 points + their one-ulp twins): 14
-// pairs have both the point and its twin as mesh vertices, in different triangles (the surface
-// touches itself there). Stage: reinsert (diagnostics.reinsert.duplicates = 4013 twins refused, 14
-// not).
-TEST(Robustness, DISABLED_NearDuplicatesWithinOneUlpUseOneOfEachPair) {
+// Never both a point and its one-ulp twin as mesh vertices (the surface would touch itself).
+// (Failed before the cleaning stage: 14 pairs.)
+TEST(Robustness, NearDuplicatesWithinOneUlpUseOneOfEachPair) {
   const Pts p = disk_with_ulp_twins();
   const Outcome x = run(p);
   const std::size_t half = p.size() / 2;
@@ -504,13 +507,29 @@ TEST_P(OutlierTest, Manifold) {
   expect_valid(x, s.cloud.view());
   EXPECT_GE(x.r.diagnostics.unused, static_cast<std::size_t>(std::count(s.outlier.begin(), s.outlier.end(), 1)) - outliers_in_mesh(x, s));
 }
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 8000 blue-noise sphere points + 80 / 400
-// / 800 outliers): the mesh is manifold but a disk (chi 1, 1 boundary loop) instead of a sphere,
-// with 76 of 80 / 396 of 400 / 785 of 800 outliers as vertices. Stage: graph. An outlier's φ is
-// large (its cell is bounded only by far surface points), so under the max rule its ball joins it
-// to thousands of points (graph max_degree 5483 / 4728 / 4912); the 3-hop-stable subsample then
-// keeps only 20 / 7 / 5 sites (about 165 without outliers), 28 / 2 / 1 site triangles, and
-// reinsertion inserts nearly everything into that coarse mesh.
+// The sphere's topology with 1 / 5 / 10% volumetric outliers, most outliers reported: the cleaning
+// (clean/clean_points.hpp) removes them before kNN, so they no longer give the graph huge balls.
+// Every reported outlier is excluded and unused, and no sphere point is reported. (Failed before
+// the cleaning stage: a disk instead of a sphere, 76 / 396 / 785 outliers as vertices.)
+TEST_P(OutlierTest, TopologyAndMostOutliersReported) {
+  const lfsrecon::SurfaceSample s = sphere_with_outliers(GetParam());
+  const Outcome x = run(s.cloud.view());
+  expect_topology(x, 2, 0, true);
+  const auto true_outliers = static_cast<std::size_t>(std::count(s.outlier.begin(), s.outlier.end(), 1));
+  EXPECT_GE(static_cast<double>(x.r.diagnostics.outliers), 0.8 * static_cast<double>(true_outliers)) << describe(x);
+  EXPECT_LE(x.r.diagnostics.outliers, true_outliers) << "sphere points reported as outliers";
+  EXPECT_GE(x.r.excluded.size(), x.r.diagnostics.outliers);
+  std::size_t surface_used = 0;
+  for (std::size_t i = 0; i < s.outlier.size(); ++i) surface_used += !s.outlier[i] && x.used[i];
+  EXPECT_GE(static_cast<double>(surface_used), 0.99 * 8000.0);
+}
+// FAILS (measured 2026-12-13 20:40, with the cleaning stage; 8000 blue-noise sphere points + 80 /
+// 400 / 800 outliers): the topology is right (chi 2) but 5 / 45 / 106 outliers remain mesh
+// vertices - of them 2 / 19 / 62 lie more than one spacing from the nearest sphere sample (at most
+// 6.1 / 6.7 / 7.1 spacings). Stage: clean. The cleaning reports 75 / 355 / 693 (no false
+// positive); the rest are either within a spacing of the sphere (noise for every purpose) or in
+// clumps of several outliers 3-7 spacings off the surface, whose k-th-neighbour distance is under 3x
+// the surface's and whose neighbours' PCA plane is tilted by the other outliers of the clump.
 TEST_P(OutlierTest, DISABLED_TopologyAndOutliersLeftOut) {
   const lfsrecon::SurfaceSample s = sphere_with_outliers(GetParam());
   const Outcome x = run(s.cloud.view());
@@ -532,16 +551,27 @@ TEST(Robustness, OneFarOutlierIsValid) {
   EXPECT_FALSE(x.used[p.size() - 1]);
 }
 
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 8000 sphere points + one point 1000
-// radii away): empty mesh. Stage: graph. The outlier's φ is about its distance to the sphere, so
-// under the max rule its ball joins it to every sphere point (graph max_degree 8000): the graph has
-// diameter 2, the 3-hop-stable subsample keeps a single site (voronoi max_region 8001), no site
-// triangle, and reinsertion reports 8001 locate_failures.
-TEST(Robustness, DISABLED_OneFarOutlierLeavesTheSphere) {
+// 8000 sphere points + one point 1000 radii away: the sphere, the far point reported as the one
+// outlier. (Failed before the cleaning stage with an empty mesh: the outlier's huge φ joined it to
+// every sphere point in the graph.)
+TEST(Robustness, OneFarOutlierLeavesTheSphere) {
   const Pts p = sphere_and_far_outlier();
   const Outcome x = run(p);
   expect_topology(x, 2, 0, true);
   EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size() - 1));
+  EXPECT_EQ(x.r.diagnostics.outliers, 1u);
+  EXPECT_TRUE(std::binary_search(x.r.excluded.begin(), x.r.excluded.end(), static_cast<index_t>(p.size() - 1)));
+}
+
+// The same input with outlier detection turned off: still a valid result (the option is honoured).
+TEST(Robustness, OutlierDetectionCanBeTurnedOff) {
+  const Pts p = sphere_and_far_outlier();
+  lfsrecon::ReconstructOptions o;
+  o.clean.outliers.enabled = false;
+  const Outcome x = run(p, o);
+  expect_valid(x, p.view());
+  EXPECT_EQ(x.r.diagnostics.outliers, 0u);
+  EXPECT_FALSE(x.used[p.size() - 1]);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -654,11 +684,12 @@ void expect_creased_disk(double dihedral) {
 
 TEST(Robustness, Crease90DegreesIsADisk) { expect_creased_disk(90.0); }
 
-// FAILS (measured 2026-12-13 17:30, working tree of 17:13; 7411 points, spacing 0.025): manifold,
-// one boundary loop, one component, but chi = -1 instead of 1 (one handle, presumably triangles
-// bridging the two halves where they are closer than a few spacings near the fold). The diagnostics
-// do not isolate the stage: 248 sites, 720 certified pairs, 403 site triangles in 1 component, no
-// unfilled hole, 2 isolated sites; reinsertion: inserted 7157, locate_failures 8.
+// FAILS (measured 2026-12-13 20:40, with the cleaning stage, which removes nothing here; 7411
+// points, spacing 0.025): manifold, one boundary loop, one component, but chi = -1 instead of 1
+// (one handle, presumably triangles bridging the two halves where they are closer than a few
+// spacings near the fold). The diagnostics do not isolate the stage: 248 sites, 720 certified
+// pairs, 403 site triangles in 1 component, no unfilled hole, 2 isolated sites; reinsertion:
+// inserted 7161, locate_failures 4; 4 points unused.
 TEST(Robustness, DISABLED_Crease10DegreesIsADisk) { expect_creased_disk(10.0); }
 
 }  // namespace

@@ -95,6 +95,10 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
       {"excluded_points", r.excluded.size()},
       {"sites", d.sites},
       {"site_triangles", d.site_triangles},
+      {"duplicates", d.duplicates},
+      {"outliers", d.outliers},
+      {"clean", {{"exact_duplicates", d.clean.exact_duplicates}, {"near_duplicates", d.clean.near_duplicates},
+                 {"isolated", d.clean.isolated}, {"off_surface", d.clean.off_surface}, {"knn_passes", d.clean.knn_passes}}},
       {"knn", {{"k", args.k}, {"method", args.method}}},
       {"lfs", {{"boundary", d.lfs.boundary}, {"cut_by_hs", d.lfs.cut_by_hs}, {"degenerate", d.lfs.degenerate},
                {"uncertified", d.lfs.uncertified}, {"points", d.lfs.points}, {"ok", d.lfs.ok},
@@ -126,7 +130,10 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
                     {"vertex_hits", d.reinsert.vertex_hits}, {"unowned", d.reinsert.unowned},
                     {"flips_refused_existing", d.reinsert.flips_refused_existing},
                     {"flips_refused_fold", d.reinsert.flips_refused_fold}, {"seam_moves", d.reinsert.seam_moves},
-                    {"flip_cap_reached", d.reinsert.flip_cap_reached}}},
+                    {"flip_cap_reached", d.reinsert.flip_cap_reached}, {"ears_closed", d.reinsert.ears_closed},
+                    {"long_edge_flips", d.reinsert.long_edge_flips}, {"attach_fallbacks", d.reinsert.attach_fallbacks},
+                    {"boundary_splits", d.reinsert.boundary_splits}, {"cracks_zipped", d.reinsert.cracks_zipped},
+                    {"peeled", d.reinsert.peeled}}},
   };
 }
 

@@ -1,7 +1,8 @@
 // Chains the stages of the reconstruction; see mesh/reconstruct.hpp.
-// Non-finite input points are compacted away first (no stage sees them), results are mapped back
-// to input indices at the end. Points whose φ is degenerate stay in the arrays but have no graph
-// edges, hence no owner, and are skipped by reinsertion.
+// Non-finite input points are compacted away first, then clean_points removes duplicates and
+// outliers (no stage sees any of them); `work` maps the working indices back to input indices at
+// the end. Points whose φ is degenerate stay in the arrays but have no graph edges, hence no
+// owner, and are skipped by reinsertion.
 #include "lfsrecon/mesh/reconstruct.hpp"
 
 #include <algorithm>
@@ -9,6 +10,7 @@
 #include <cmath>
 #include <limits>
 
+#include "lfsrecon/clean/clean_points.hpp"
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
 
@@ -91,13 +93,14 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   out.normals.assign(3 * n_in, 0.0f);
   out.is_boundary.assign(n_in, 0);
   StageRunner runner(options.progress, out.stages);
-  if (n < 3) {
-    for (index_t i : kept) out.excluded.push_back(i);
-    std::sort(out.excluded.begin(), out.excluded.end());
+  auto give_up = [&] {  // too few points for any surface: every input point excluded
+    out.excluded.resize(n_in);
+    for (std::size_t i = 0; i < n_in; ++i) out.excluded[i] = static_cast<index_t>(i);
     out.diagnostics.unused = n_in;
     runner.report("done", 1.0);
     return out;
-  }
+  };
+  if (n < 3) return give_up();
 
   KnnOptions knn_options = options.knn;
   knn_options.k = std::min<std::size_t>(knn_options.k, n - 1);
@@ -107,7 +110,21 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
                 "reconstruct: options.knn.k = " + std::to_string(options.knn.k) + " (" + std::to_string(knn_options.k) +
                     " after clamping to n - 1) is outside [2, " + std::to_string(kMaxCellNeighbours) +
                     "], the neighbours of each point's restricted Voronoi cell");
-  const KnnResult knn = runner.run(0, [&] { return all_knn(points, knn_options); });
+  // The cleaning is part of the "knn" stage: it is one kNN pass plus O(n k) scans on clean input
+  // (a second pass only when it removed something), and the stage names are the CLI report's.
+  CleanResult clean = runner.run(0, [&] { return clean_points(points, knn_options, options.clean); });
+  out.diagnostics.duplicates = clean.duplicates;
+  out.diagnostics.outliers = clean.outliers;
+  out.diagnostics.clean = clean.diagnostics;
+  // work[j]: input index of working point j.
+  std::vector<index_t> work(clean.kept.size());
+  for (std::size_t j = 0; j < work.size(); ++j) work[j] = kept[clean.kept[j]];
+  for (std::size_t j = 0; j < clean.role.size(); ++j)
+    if (clean.role[j] != PointRole::kept) out.excluded.push_back(kept[j]);
+  points = clean.kept_points(points);
+  std::vector<index_t>().swap(kept);
+  if (points.size() < 3) return give_up();
+  const KnnResult& knn = clean.knn;
   LfsResult lfs = runner.run(1, [&] { return estimate_lfs(points, knn, options.lfs); });
   out.diagnostics.lfs = lfs.diagnostics;
   // Degenerate points have NaN φ; the graph wants φ >= 0 everywhere and gives φ = 0 no edges of its
@@ -142,20 +159,22 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   out.diagnostics.site_triangles = site_mesh.triangles.size();
 
   ReconstructedMesh mesh =
-      runner.run(7, [&] { return reinsert_points(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert, lfs.normals); });
+      runner.run(7, [&] { return reinsert_points(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert, lfs.normals, lfs.is_boundary); });
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
 
   // Map working indices back to input indices.
   out.mesh.triangles.resize(mesh.mesh.triangles.size());
-  for (std::size_t t = 0; t < mesh.mesh.triangles.size(); ++t) out.mesh.triangles[t] = kept[mesh.mesh.triangles[t]];
+  for (std::size_t t = 0; t < mesh.mesh.triangles.size(); ++t) out.mesh.triangles[t] = work[mesh.mesh.triangles[t]];
   out.boundary_loops = std::move(mesh.boundary_loops);
   for (auto& loop : out.boundary_loops)
-    for (index_t& v : loop) v = kept[v];
-  std::vector<std::uint8_t> used(n, 0);
+    for (index_t& v : loop) v = work[v];
+  const std::size_t nw = work.size();
+  std::vector<std::uint8_t> used(nw, 0);
   for (index_t v : mesh.mesh.triangles) used[v] = 1;
-  for (std::size_t j = 0; j < n; ++j) {
-    const index_t i = kept[j];
+  std::size_t used_count = 0;
+  for (std::size_t j = 0; j < nw; ++j) {
+    const index_t i = work[j];
     out.phi[i] = lfs.phi[j];
     for (std::size_t d = 0; d < 3; ++d) out.normals[3 * i + d] = lfs.normals[3 * j + d];
     out.is_boundary[i] = lfs.is_boundary[j];
@@ -163,9 +182,9 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
       ++out.diagnostics.degenerate;
       if (!used[j]) out.excluded.push_back(i);
     }
-    if (!used[j]) ++out.diagnostics.unused;
+    used_count += used[j];
   }
-  out.diagnostics.unused += out.diagnostics.non_finite;
+  out.diagnostics.unused = n_in - used_count;
   std::sort(out.excluded.begin(), out.excluded.end());
   runner.report("done", 1.0);
   return out;

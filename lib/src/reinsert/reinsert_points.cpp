@@ -416,6 +416,191 @@ class FlipMesh {
     return peeled;
   }
 
+  // Boundary refinement before the insertions. A boundary edge (x, y) of the site mesh is a chord
+  // of the surface's boundary, often 10-20 spacings long; inserted later, the points beyond it
+  // attach one by one and leave the chord inside a stack of slivers that lies off a curved
+  // surface and that no flip removes (measured: open cylinder, Möbius and hemisphere rims, 0.7-2.7
+  // spacings mesh -> surface). While the site triangles are still fat, each boundary edge is split
+  // from outside by the unplaced point of its ends' Voronoi regions that lies beyond it, over its
+  // middle part, nearest its midpoint: t = (x, y, c) becomes (x, v, c), (v, y, c) and v joins the
+  // boundary. The two halves are refined in turn, so the boundary chain follows the sample's
+  // front before the interior is filled. Refused where the new triangles would turn against t or
+  // the PCA normals. Candidates in coordinate order, edges in triangle order: deterministic and
+  // independent of the input order. O(B · R) for B boundary edges and R points per region.
+  std::size_t refine_boundary(std::span<const index_t> owner, std::span<const std::uint8_t> flagged) {
+    const std::size_t n = P.size();
+    // Voronoi regions as CSR: region_start[s] .. region_start[s + 1] in region_points.
+    std::vector<index_t> region_start(n + 1, 0), region_points;
+    for (std::size_t v = 0; v < n; ++v)
+      if (owner[v] < n) ++region_start[owner[v] + 1];
+    for (std::size_t s = 0; s < n; ++s) region_start[s + 1] += region_start[s];
+    region_points.resize(region_start[n]);
+    {
+      std::vector<index_t> fill(region_start.begin(), region_start.end() - 1);
+      for (std::size_t v = 0; v < n; ++v)
+        if (owner[v] < n) region_points[fill[owner[v]]++] = static_cast<index_t>(v);
+    }
+    auto coord_less = [&](index_t a, index_t b) {
+      for (int c = 0; c < 3; ++c)
+        if (P[a][c] != P[b][c]) return P[a][c] < P[b][c];
+      return a < b;
+    };
+    std::vector<std::pair<index_t, int>> work;
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] == invalid_index) work.emplace_back(static_cast<index_t>(t), k);
+    std::reverse(work.begin(), work.end());  // popped from the back: triangle order
+    constexpr double kMiddle = 0.2;           // v projects onto the middle 60% of the edge
+    constexpr double kInside = 0.25;          // how far inside a flagged point may lie, in edge lengths
+    std::size_t splits = 0;
+    while (!work.empty()) {
+      const auto [t, k] = work.back();
+      work.pop_back();
+      if (A[t][k] != invalid_index) continue;
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3], c = T[t][(k + 2) % 3];
+      const Vec3 e = P[y] - P[x], nt = normal(t);
+      Vec3 out = e.cross(nt);
+      if (out.dot(P[c] - P[x]) > 0) out = -out;
+      const double len = e.norm(), out_len = out.norm();
+      if (!(len > 0 && out_len > 0)) continue;
+      index_t best = invalid_index;
+      double best_off = std::numeric_limits<double>::infinity();
+      for (const index_t site : {owner[x], owner[y]}) {
+        if (site >= n) continue;
+        for (index_t i = region_start[site]; i < region_start[site + 1]; ++i) {
+          const index_t v = region_points[i];
+          if (vt[v] != invalid_index) continue;
+          const Vec3 dv = P[v] - P[x];
+          const double s = dv.dot(e) / (len * len), beyond = dv.dot(out) / out_len;
+          const bool inside_ok = !flagged.empty() && flagged[v] && beyond > -kInside * len;
+          if (!(s > kMiddle && s < 1 - kMiddle && (beyond > 0 || inside_ok) && beyond < 0.5 * len)) continue;
+          if (std::fabs(dv.dot(nt)) > 0.5 * len * nt.norm()) continue;  // far off t's plane
+          const double off = -beyond;
+          if (off < best_off || (off == best_off && coord_less(v, best))) best_off = off, best = v;
+        }
+        if (owner[x] == owner[y]) break;
+      }
+      if (best == invalid_index) continue;
+      bool ok = true;
+      for (const Triangle& tr : {Triangle{x, best, c}, Triangle{best, y, c}}) {
+        const Vec3 tn = (P[tr[1]] - P[tr[0]]).cross(P[tr[2]] - P[tr[0]]);
+        const double l = tn.norm();
+        ok = ok && l > 0 && tn.dot(nt) > 0.5 * l * nt.norm();
+        if (has_pca())
+          for (const index_t v : tr) ok = ok && std::fabs(tn.dot(pca(v))) >= 0.5 * l * pca(v).norm();
+      }
+      if (!ok) continue;
+      const index_t t1 = split_side(t, k, best);
+      ++splits;
+      work.emplace_back(t1, 0);  // (v, y)
+      work.emplace_back(t, 0);   // (x, v), refined first
+    }
+    return splits;
+  }
+
+  // Crack zipping. A long boundary edge (a, b) of the coarse site mesh along the surface's
+  // boundary is often not covered from outside by the points beyond it: they attach to each other
+  // from one end and form a band whose inner side runs along (a, b) without sharing it - a crack,
+  // seen at its tip a as two boundary edges (a, p) and (a, b) under a small angle with the fan
+  // around a covering nearly the full turn. The chord (a, b) stays in the mesh and lies off a
+  // curved surface (measured: the open cylinder's rim, 0.8 spacing mesh -> surface). Zipping
+  // splits the chord's triangle (a, b, c) at p, the nearer end, into (a, p, c) and (p, b, c):
+  // (a, p) becomes interior, a interior, and p the new tip of the shorter crack (p, b). V, E and F
+  // change by 0, +1, +1 and one boundary vertex leaves the loop, so χ and the loops stay. Refused
+  // where it would not keep one consistently oriented sheet (orientation seam, existing edge p-b or
+  // p-c, p not over the open segment (a, b), new triangles against the chord's triangle or the
+  // PCA normals). Tips in coordinate order, each zip re-queues the new tip: O(B log B + zips).
+  std::size_t zip_cracks(std::vector<index_t>& stack) {
+    constexpr double kCrackAngle = 0.5;  // radians between the two boundary edges at the tip
+    constexpr double kTwoPi = 2 * std::numbers::pi;
+    std::vector<std::pair<index_t, int>> bedge(P.size(), {invalid_index, -1});
+    std::vector<index_t> tips;
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] == invalid_index)
+          for (const index_t v : {T[t][k], T[t][(k + 1) % 3]})
+            if (bedge[v].first == invalid_index) bedge[v] = {static_cast<index_t>(t), k}, tips.push_back(v);
+    auto coord_less = [&](index_t a, index_t b) {
+      for (int c = 0; c < 3; ++c)
+        if (P[a][c] != P[b][c]) return P[a][c] < P[b][c];
+      return a < b;
+    };
+    std::sort(tips.begin(), tips.end(), coord_less);
+    std::size_t zipped = 0;
+    const std::size_t cap = 2 * tips.size() + 16;
+    for (std::size_t q = 0; q < tips.size() && zipped < cap; ++q) {
+      const index_t a = tips[q];
+      const auto [t0, k0] = bedge[a];
+      if (t0 == invalid_index || A[t0][k0] != invalid_index || slot_of_vertex(T[t0], a) < 0) continue;
+      double covered = 0;
+      index_t te = invalid_index;
+      int ke = -1;
+      if (!boundary_fan(t0, k0, a, covered, te, ke) || te == t0) continue;
+      const index_t e0 = T[t0][k0] == a ? T[t0][(k0 + 1) % 3] : T[t0][k0];
+      const index_t e1 = T[te][ke] == a ? T[te][(ke + 1) % 3] : T[te][ke];
+      if (e0 == e1) continue;
+      const double opening = angle_at(P[a], P[e0], P[e1]);
+      if (!(opening < kCrackAngle) || covered + opening < kTwoPi - 2 * kCrackAngle) continue;
+      // The shorter side's far end p splits the longer side's triangle.
+      const bool first_short = (P[e0] - P[a]).squaredNorm() <= (P[e1] - P[a]).squaredNorm();
+      const index_t p = first_short ? e0 : e1, b = first_short ? e1 : e0;
+      const index_t t1 = first_short ? t0 : te, t2 = first_short ? te : t0;
+      const int k1 = first_short ? k0 : ke, k2 = first_short ? ke : k0;
+      const int kc = (k2 + 2) % 3;
+      const index_t c = T[t2][kc];
+      // p is the apex, or an orientation seam (a consistent loop runs p -> a -> b or b -> a -> p).
+      if (c == p || (T[t1][k1] == a) == (T[t2][k2] == a)) continue;
+      const Vec3 ab = P[b] - P[a];
+      const double s = (P[p] - P[a]).dot(ab) / ab.squaredNorm();
+      if (!(s > 0.02 && s < 0.98) || has_edge(p, b) || has_edge(p, c)) continue;
+      // t2 = (x, y, c) with {x, y} = {a, b}; replacing its b by p keeps its orientation.
+      Triangle n1 = T[t2], n2 = T[t2];
+      n1[T[t2][k2] == b ? k2 : (k2 + 1) % 3] = p;  // (a, p, c) in t2's order
+      n2[T[t2][k2] == a ? k2 : (k2 + 1) % 3] = p;  // (p, b, c)
+      const Vec3 nt = normal(t2), n_t1 = normal(t1);
+      bool ok = true;
+      for (const Triangle& tr : {n1, n2}) {
+        const Vec3 tn = (P[tr[1]] - P[tr[0]]).cross(P[tr[2]] - P[tr[0]]);
+        const double len = tn.norm();
+        ok = ok && len > 0 && tn.dot(nt) > 0 && tn.dot(n_t1) > 0;  // no fold against either side
+        if (has_pca())
+          for (const index_t v : tr) ok = ok && std::fabs(tn.dot(pca(v))) >= 0.5 * len * pca(v).norm();
+      }
+      if (!ok) continue;
+      // Slots: edge (x, y) of t2 is k2; its other edges keep their neighbours.
+      const index_t a_y = A[t2][(k2 + 1) % 3], a_c = A[t2][kc];  // across (y, c) and (c, x)
+      const bool x_is_a = T[t2][k2] == a;
+      const index_t n = static_cast<index_t>(T.size());
+      // Slot order of t2 is (k2, k2 + 1, kc) for both new triangles.
+      auto set = [&](index_t t, const Triangle& tri, index_t across_k2, index_t across_k2p1, index_t across_kc) {
+        T[t] = tri;
+        A[t][k2] = across_k2, A[t][(k2 + 1) % 3] = across_k2p1, A[t][kc] = across_kc;
+      };
+      T.emplace_back();
+      A.emplace_back();
+      if (x_is_a) {  // t2 = (a, b, c): t2 becomes (a, p, c), n = (p, b, c) takes (b, c)
+        set(t2, n1, t1, n, a_c);
+        set(n, n2, invalid_index, a_y, t2);
+        relink(a_y, b, c, t2, n);
+      } else {  // t2 = (b, a, c): t2 becomes (b, p, c), n = (p, a, c) takes (a, c)
+        set(t2, n2, invalid_index, n, a_c);
+        set(n, n1, t1, a_y, t2);
+        relink(a_y, a, c, t2, n);
+      }
+      const index_t t_ap = x_is_a ? t2 : n, t_pb = x_is_a ? n : t2;
+      A[t1][k1] = t_ap;
+      vt[a] = t_ap, vt[p] = t_ap, vt[b] = t_pb, vt[c] = t2;
+      bedge[p] = {t_pb, slot_of_edge(t_pb, p, b)};
+      bedge[b] = bedge[p];
+      bedge[a] = {invalid_index, -1};
+      ++zipped;
+      stack.assign({t2, n});
+      legalize(p, stack);
+      tips.push_back(p);
+    }
+    return zipped;
+  }
+
   // --- insertion primitives ---
   void split_triangle(index_t t, index_t p, std::vector<index_t>& stack) {
     const index_t a = T[t][0], b = T[t][1], c = T[t][2];
@@ -876,7 +1061,8 @@ std::size_t delaunay_flip_pass(const PointView& points, std::vector<Triangle>& t
 
 ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
                                   std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
-                                  const ReinsertOptions& options, std::span<const float> normals) {
+                                  const ReinsertOptions& options, std::span<const float> normals,
+                                  std::span<const std::uint8_t> boundary) {
   const std::size_t n = points.size();
   if (graph.vertex_count() != n || owner.size() != n || hop.size() != n)
     throw Error(ErrorCode::invalid_argument, "reinsert_points: graph, owner and hop must have one entry per point (" +
@@ -907,6 +1093,11 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   mesh.orient_by_bfs();
   mesh.flip_cap = 64 * n + 4096;
   if (options.delaunay_passes) mesh.global_pass();
+  if (normals.size() == 3 * n) mesh.N = normals;
+  if (options.refine_boundary) {
+    mesh.d.boundary_splits = mesh.refine_boundary(owner, boundary.size() == n ? boundary : std::span<const std::uint8_t>{});
+    mesh.d.inserted += mesh.d.boundary_splits;
+  }
 
   // Order: region, hop, index. Points already in the mesh (sites with triangles) are skipped.
   std::vector<index_t> order;
@@ -966,7 +1157,6 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     for (const index_t v : tmp) order[count[rank[owner[v]]]++] = v;
   }
 
-  if (normals.size() == 3 * n) mesh.N = normals;
   std::vector<index_t> stack;
   std::vector<index_t> failed;
   auto start_of = [&](index_t p) -> index_t {
@@ -1014,6 +1204,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   mesh.d.vertex_hits = mesh.vertex_hits;
   if (options.delaunay_passes) mesh.global_pass();
   mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals);
+  if (options.zip_cracks) mesh.d.cracks_zipped = mesh.zip_cracks(stack);
   mesh.d.peeled = options.peel_boundary ? mesh.peel(std::cos(options.peel_angle_degrees * std::numbers::pi / 180.0)) : 0;
   if (mesh.d.peeled > 0) {
     // Compact the triangles, renumbering the adjacency (peeled triangles were unlinked already).
@@ -1030,7 +1221,11 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     }
     mesh.T.resize(w);
     mesh.A.resize(w);
+    for (index_t& t : mesh.vt)
+      if (t != invalid_index) t = new_id[t];
   }
+  // Peeling exposes the inner side of a band along a chord it removed: zip again.
+  if (options.zip_cracks && mesh.d.peeled > 0) mesh.d.cracks_zipped += mesh.zip_cracks(stack);
 
   ReconstructedMesh out;
   out.diagnostics = mesh.d;

@@ -4,8 +4,10 @@
 // this header only chains them, times them, reports progress and collects diagnostics.
 //
 // Contract: the output mesh's vertices are the input points, in input order (mesh.vertices has
-// 3n doubles, also for points that are not used). Points with a non-finite coordinate and points
-// whose φ is degenerate take no part and are listed in `excluded`. Output is manifold (every edge
+// 3n doubles, also for points that are not used). Points with a non-finite coordinate, duplicates
+// (all but one of each cluster of coincident or near-coincident points, see clean/clean_points.hpp),
+// outliers and points whose φ is degenerate take no part and are listed in `excluded`. The
+// cleaning runs inside the "knn" stage (its time and progress are the kNN's). Output is manifold (every edge
 // in one or two triangles, every vertex link one disk or one half-disk), without degenerate or
 // duplicate triangles, consistently oriented per orientable component. Same output for any
 // thread count: every stage is deterministic.
@@ -20,6 +22,7 @@
 #include <vector>
 
 #include "lfsrecon/adjacency/site_adjacency.hpp"
+#include "lfsrecon/clean/clean_points.hpp"
 #include "lfsrecon/core/point_cloud.hpp"
 #include "lfsrecon/core/point_view.hpp"
 #include "lfsrecon/faces/site_faces.hpp"
@@ -37,6 +40,7 @@ namespace lfsrecon {
 using ProgressCallback = std::function<bool(std::string_view stage, double fraction)>;
 
 struct ReconstructOptions {
+  CleanOptions clean{};                   ///< duplicates merged, outliers removed (each can be turned off)
   KnnOptions knn{};                       ///< k = 16, WSPD
   LfsOptions lfs{};
   NeighbourhoodGraphOptions graph{};      ///< c = 2.5
@@ -55,6 +59,9 @@ struct StageTime {
 
 struct ReconstructDiagnostics {
   std::size_t points = 0, non_finite = 0, degenerate = 0, unused = 0;
+  std::size_t duplicates = 0;  ///< coincident or near-coincident points merged into another (excluded)
+  std::size_t outliers = 0;    ///< points removed as outliers (excluded)
+  CleanDiagnostics clean;
   std::size_t sites = 0, site_triangles = 0;
   LfsDiagnostics lfs;
   NeighbourhoodGraphDiagnostics graph;
@@ -69,7 +76,7 @@ struct Reconstruction {
   TriangleMesh mesh;                                  ///< vertices = the input points, in input order
   std::vector<std::vector<index_t>> boundary_loops;   ///< vertex sequences of the boundary
   bool orientable = true;
-  std::vector<index_t> excluded;                      ///< non-finite or degenerate input points
+  std::vector<index_t> excluded;                      ///< non-finite, duplicate, outlier or degenerate input points
   std::vector<double> phi;                            ///< φ per input point (NaN where excluded)
   std::vector<float> normals;                         ///< 3n PCA normals (0 where excluded)
   std::vector<std::uint8_t> is_boundary;              ///< n, from the φ stage

@@ -69,6 +69,13 @@ struct ReinsertOptions {
   /// peel_angle_degrees, is removed when that keeps the mesh manifold.
   bool peel_boundary = true;
   double peel_angle_degrees = 150.0;
+  /// Zip cracks along the boundary: where a boundary vertex's two boundary edges meet under a
+  /// small angle, the longer one's triangle is split at the shorter one's far end.
+  bool zip_cracks = true;
+  /// Before the insertions, split each boundary edge of the site mesh from outside by the point
+  /// of its ends' Voronoi regions beyond its middle, recursively, so that the boundary follows the
+  /// sample's front before the interior fills in.
+  bool refine_boundary = true;
 };
 
 struct ReinsertDiagnostics {
@@ -90,6 +97,8 @@ struct ReinsertDiagnostics {
   std::size_t long_edge_flips = 0;     ///< non-graph edges flipped away (needs the PCA normals)
   std::size_t attach_fallbacks = 0;    ///< attachments where no edge fit the free angles (the mesh folded already)
   std::size_t ears_closed = 0;         ///< cracks at a boundary vertex closed by an ear triangle
+  std::size_t boundary_splits = 0;     ///< site boundary edges split from outside before the insertions (in `inserted`)
+  std::size_t cracks_zipped = 0;       ///< boundary chords split by the tip of a crack along them
   std::size_t peeled = 0;              ///< boundary triangles carved away after the insertions
   bool flip_cap_reached = false;       ///< safety cap on flips hit (mesh still valid, maybe not Delaunay)
 };
@@ -104,12 +113,15 @@ struct ReconstructedMesh {
 
 /// `graph`, `owner`, `hop` as produced by steps 2 and 4 (size n); `site_mesh` from step 6;
 /// `normals`: the φ stage's 3n PCA normals (unoriented), used by the fold tests next to the
-/// boundary and the long-edge repair (empty: the triangles' own normals are used, no repair).
+/// boundary and the long-edge repair (empty: the triangles' own normals are used, no repair);
+/// `boundary`: the φ stage's n boundary flags, which let the boundary refinement put flagged points
+/// that lie just inside a chord on the boundary (empty: only points beyond a chord are used).
 /// Throws Error(invalid_argument) on size mismatches, a triangle index >= n, or an owner >= n (or
 /// with an infinite hop).
 ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
                                   std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
-                                  const ReinsertOptions& options = {}, std::span<const float> normals = {});
+                                  const ReinsertOptions& options = {}, std::span<const float> normals = {},
+                                  std::span<const std::uint8_t> boundary = {});
 
 /// Global intrinsic-Delaunay flip pass on an oriented manifold triangle list (same flip rule as
 /// above). Returns the number of flips. Exposed for tests and tools.
