@@ -7,7 +7,9 @@
 // where they do not yet, the DISABLED_ tests below carry the measured values.
 #include <gtest/gtest.h>
 
+#include <map>
 #include <string>
+#include <tuple>
 
 #include "lfsrecon/eval/evaluate.hpp"
 #include "lfsrecon/mesh/reconstruct.hpp"
@@ -23,7 +25,7 @@ struct ShapeRun {
   MeshEvaluation eval;
 };
 
-ShapeRun run(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed = 1) {
+ShapeRun compute(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed) {
   ShapeParams p;
   p.shape = shape;
   p = normalized(p);
@@ -42,6 +44,15 @@ ShapeRun run(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed =
   eo.shape = p;
   r.eval = evaluate_mesh(r.rec.mesh, eo);
   return r;
+}
+
+// Several suites look at the same reconstruction; each is computed once per test program.
+const ShapeRun& run(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed = 1) {
+  static std::map<std::tuple<Shape, std::size_t, Sampling, std::uint64_t>, ShapeRun> cache;
+  const auto key = std::make_tuple(shape, n, sampling, seed);
+  auto it = cache.find(key);
+  if (it == cache.end()) it = cache.emplace(key, compute(shape, n, sampling, seed)).first;
+  return it->second;
 }
 
 void expect_topology(const ShapeRun& r) {
@@ -67,7 +78,7 @@ std::string shape_label(const ::testing::TestParamInfo<Shape>& param_info) { ret
 class BlueNoise : public ::testing::TestWithParam<Shape> {};
 
 TEST_P(BlueNoise, ExactTopologyManifoldAllPointsUsed) {
-  const ShapeRun r = run(GetParam(), 20000, Sampling::blue);
+  const ShapeRun& r = run(GetParam(), 20000, Sampling::blue);
   expect_topology(r);
   // Holes of more than a few spacings would show here even where the 1-spacing bound is missed.
   ASSERT_TRUE(r.eval.surface_to_mesh.has_value());
@@ -83,35 +94,60 @@ INSTANTIATE_TEST_SUITE_P(Shapes, BlueNoise,
 // Closed surfaces meet both geometric bounds.
 class ClosedBounds : public ::testing::TestWithParam<Shape> {};
 TEST_P(ClosedBounds, ErrorBothWays) {
-  const ShapeRun r = run(GetParam(), 20000, Sampling::blue);
+  const ShapeRun& r = run(GetParam(), 20000, Sampling::blue);
   EXPECT_LE(r.eval.surface_to_mesh->max, 1.0);
   EXPECT_LE(r.eval.mesh_to_surface->max, 0.1);
 }
 INSTANTIATE_TEST_SUITE_P(Shapes, ClosedBounds, ::testing::Values(Shape::sphere, Shape::torus, Shape::ellipsoid),
                          shape_label);
 
-// Known gap (measured 2026-12-13, this test, seeds 1 / 2): surfaces with boundary keep a few
-// slivers along the boundary. mesh -> surface max in spacings: disk 0.00 / 0.00, annulus
-// 0.00 / 1.18, hemisphere 0.07 / 1.51, open cylinder 0.90 / 2.66, Möbius 0.72 / 0.86, saddle
-// 0.34 / 0.15; surface -> mesh max: 0.93-1.31 (p99 <= 0.27). The slivers grow where a boundary
-// edge of the coarse site mesh is 10-20 spacings long and the points beyond it are attached one
-// by one (lib/src/reinsert/reinsert_points.cpp).
-class BoundaryBounds : public ::testing::TestWithParam<Shape> {};
-TEST_P(BoundaryBounds, DISABLED_ErrorBothWays) {
+// Surfaces with boundary, mesh -> surface (no triangle bridging across or beyond the boundary):
+// the bound holds, seeds 1 and 2, where the boundary refinement of the reinsertion leaves no
+// chord of the site mesh in place (lib/src/reinsert/reinsert_points.cpp, refine_boundary).
+class BoundaryMeshToSurface : public ::testing::TestWithParam<Shape> {};
+TEST_P(BoundaryMeshToSurface, AtMostATenthOfASpacing) {
   for (std::uint64_t seed : {1u, 2u}) {
-    const ShapeRun r = run(GetParam(), 20000, Sampling::blue, seed);
-    EXPECT_LE(r.eval.surface_to_mesh->max, 1.0) << "seed " << seed;
+    const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
     EXPECT_LE(r.eval.mesh_to_surface->max, 0.1) << "seed " << seed;
   }
 }
-INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryBounds,
+INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurface,
+                         ::testing::Values(Shape::disk, Shape::annulus, Shape::moebius, Shape::saddle), shape_label);
+
+// Known gap (measured 2026-12-13 20:50, this test's inputs, seeds 1 / 2): mesh -> surface max
+// hemisphere 0.033 / 0.284, open cylinder 0.167 / 0.239 spacings (before the boundary
+// refinement: 0.07 / 1.51 and 0.90 / 2.66). What remains are interior triangles 9-12 spacings
+// long a few spacings from a curved rim, whose flips the fold tests refuse.
+class BoundaryMeshToSurfaceCurvedRim : public ::testing::TestWithParam<Shape> {};
+TEST_P(BoundaryMeshToSurfaceCurvedRim, DISABLED_AtMostATenthOfASpacing) {
+  for (std::uint64_t seed : {1u, 2u}) {
+    const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
+    EXPECT_LE(r.eval.mesh_to_surface->max, 0.1) << "seed " << seed;
+  }
+}
+INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurfaceCurvedRim, ::testing::Values(Shape::hemisphere, Shape::cylinder),
+                         shape_label);
+
+// Known gap (measured 2026-12-13 20:50, seeds 1 / 2): surface -> mesh max 0.93-1.13 spacings
+// on the six boundary shapes (p99 <= 0.2), all at the boundary: the surface's strip beyond the
+// sample's front. Part of it is the sample's: the blue-noise sampler is not maximal at the
+// boundary (disk, seed 2: a point of the true boundary circle lies 1.33 spacings from the
+// nearest sample), and no mesh on these vertices reaches past its front.
+class BoundarySurfaceToMesh : public ::testing::TestWithParam<Shape> {};
+TEST_P(BoundarySurfaceToMesh, DISABLED_AtMostOneSpacing) {
+  for (std::uint64_t seed : {1u, 2u}) {
+    const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
+    EXPECT_LE(r.eval.surface_to_mesh->max, 1.0) << "seed " << seed;
+  }
+}
+INSTANTIATE_TEST_SUITE_P(Shapes, BoundarySurfaceToMesh,
                          ::testing::Values(Shape::disk, Shape::annulus, Shape::hemisphere, Shape::cylinder, Shape::moebius,
                                            Shape::saddle),
                          shape_label);
 
 class Uniform : public ::testing::TestWithParam<Shape> {};
 TEST_P(Uniform, ManifoldWithExactTopology) {
-  const ShapeRun r = run(GetParam(), 50000, Sampling::uniform);
+  const ShapeRun& r = run(GetParam(), 50000, Sampling::uniform);
   expect_topology(r);
 }
 INSTANTIATE_TEST_SUITE_P(Shapes, Uniform, ::testing::Values(Shape::sphere, Shape::disk, Shape::moebius),

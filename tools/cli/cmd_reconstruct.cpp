@@ -132,7 +132,7 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
                     {"flips_refused_fold", d.reinsert.flips_refused_fold}, {"seam_moves", d.reinsert.seam_moves},
                     {"flip_cap_reached", d.reinsert.flip_cap_reached}, {"ears_closed", d.reinsert.ears_closed},
                     {"long_edge_flips", d.reinsert.long_edge_flips}, {"attach_fallbacks", d.reinsert.attach_fallbacks},
-                    {"boundary_splits", d.reinsert.boundary_splits}, {"cracks_zipped", d.reinsert.cracks_zipped},
+                    {"boundary_splits", d.reinsert.boundary_splits},
                     {"peeled", d.reinsert.peeled}}},
   };
 }

@@ -498,109 +498,6 @@ class FlipMesh {
     return splits;
   }
 
-  // Crack zipping. A long boundary edge (a, b) of the coarse site mesh along the surface's
-  // boundary is often not covered from outside by the points beyond it: they attach to each other
-  // from one end and form a band whose inner side runs along (a, b) without sharing it - a crack,
-  // seen at its tip a as two boundary edges (a, p) and (a, b) under a small angle with the fan
-  // around a covering nearly the full turn. The chord (a, b) stays in the mesh and lies off a
-  // curved surface (measured: the open cylinder's rim, 0.8 spacing mesh -> surface). Zipping
-  // splits the chord's triangle (a, b, c) at p, the nearer end, into (a, p, c) and (p, b, c):
-  // (a, p) becomes interior, a interior, and p the new tip of the shorter crack (p, b). V, E and F
-  // change by 0, +1, +1 and one boundary vertex leaves the loop, so χ and the loops stay. Refused
-  // where it would not keep one consistently oriented sheet (orientation seam, existing edge p-b or
-  // p-c, p not over the open segment (a, b), new triangles against the chord's triangle or the
-  // PCA normals). Tips in coordinate order, each zip re-queues the new tip: O(B log B + zips).
-  std::size_t zip_cracks(std::vector<index_t>& stack) {
-    constexpr double kCrackAngle = 0.5;  // radians between the two boundary edges at the tip
-    constexpr double kTwoPi = 2 * std::numbers::pi;
-    std::vector<std::pair<index_t, int>> bedge(P.size(), {invalid_index, -1});
-    std::vector<index_t> tips;
-    for (std::size_t t = 0; t < T.size(); ++t)
-      for (int k = 0; k < 3; ++k)
-        if (A[t][k] == invalid_index)
-          for (const index_t v : {T[t][k], T[t][(k + 1) % 3]})
-            if (bedge[v].first == invalid_index) bedge[v] = {static_cast<index_t>(t), k}, tips.push_back(v);
-    auto coord_less = [&](index_t a, index_t b) {
-      for (int c = 0; c < 3; ++c)
-        if (P[a][c] != P[b][c]) return P[a][c] < P[b][c];
-      return a < b;
-    };
-    std::sort(tips.begin(), tips.end(), coord_less);
-    std::size_t zipped = 0;
-    const std::size_t cap = 2 * tips.size() + 16;
-    for (std::size_t q = 0; q < tips.size() && zipped < cap; ++q) {
-      const index_t a = tips[q];
-      const auto [t0, k0] = bedge[a];
-      if (t0 == invalid_index || A[t0][k0] != invalid_index || slot_of_vertex(T[t0], a) < 0) continue;
-      double covered = 0;
-      index_t te = invalid_index;
-      int ke = -1;
-      if (!boundary_fan(t0, k0, a, covered, te, ke) || te == t0) continue;
-      const index_t e0 = T[t0][k0] == a ? T[t0][(k0 + 1) % 3] : T[t0][k0];
-      const index_t e1 = T[te][ke] == a ? T[te][(ke + 1) % 3] : T[te][ke];
-      if (e0 == e1) continue;
-      const double opening = angle_at(P[a], P[e0], P[e1]);
-      if (!(opening < kCrackAngle) || covered + opening < kTwoPi - 2 * kCrackAngle) continue;
-      // The shorter side's far end p splits the longer side's triangle.
-      const bool first_short = (P[e0] - P[a]).squaredNorm() <= (P[e1] - P[a]).squaredNorm();
-      const index_t p = first_short ? e0 : e1, b = first_short ? e1 : e0;
-      const index_t t1 = first_short ? t0 : te, t2 = first_short ? te : t0;
-      const int k1 = first_short ? k0 : ke, k2 = first_short ? ke : k0;
-      const int kc = (k2 + 2) % 3;
-      const index_t c = T[t2][kc];
-      // p is the apex, or an orientation seam (a consistent loop runs p -> a -> b or b -> a -> p).
-      if (c == p || (T[t1][k1] == a) == (T[t2][k2] == a)) continue;
-      const Vec3 ab = P[b] - P[a];
-      const double s = (P[p] - P[a]).dot(ab) / ab.squaredNorm();
-      if (!(s > 0.02 && s < 0.98) || has_edge(p, b) || has_edge(p, c)) continue;
-      // t2 = (x, y, c) with {x, y} = {a, b}; replacing its b by p keeps its orientation.
-      Triangle n1 = T[t2], n2 = T[t2];
-      n1[T[t2][k2] == b ? k2 : (k2 + 1) % 3] = p;  // (a, p, c) in t2's order
-      n2[T[t2][k2] == a ? k2 : (k2 + 1) % 3] = p;  // (p, b, c)
-      const Vec3 nt = normal(t2), n_t1 = normal(t1);
-      bool ok = true;
-      for (const Triangle& tr : {n1, n2}) {
-        const Vec3 tn = (P[tr[1]] - P[tr[0]]).cross(P[tr[2]] - P[tr[0]]);
-        const double len = tn.norm();
-        ok = ok && len > 0 && tn.dot(nt) > 0 && tn.dot(n_t1) > 0;  // no fold against either side
-        if (has_pca())
-          for (const index_t v : tr) ok = ok && std::fabs(tn.dot(pca(v))) >= 0.5 * len * pca(v).norm();
-      }
-      if (!ok) continue;
-      // Slots: edge (x, y) of t2 is k2; its other edges keep their neighbours.
-      const index_t a_y = A[t2][(k2 + 1) % 3], a_c = A[t2][kc];  // across (y, c) and (c, x)
-      const bool x_is_a = T[t2][k2] == a;
-      const index_t n = static_cast<index_t>(T.size());
-      // Slot order of t2 is (k2, k2 + 1, kc) for both new triangles.
-      auto set = [&](index_t t, const Triangle& tri, index_t across_k2, index_t across_k2p1, index_t across_kc) {
-        T[t] = tri;
-        A[t][k2] = across_k2, A[t][(k2 + 1) % 3] = across_k2p1, A[t][kc] = across_kc;
-      };
-      T.emplace_back();
-      A.emplace_back();
-      if (x_is_a) {  // t2 = (a, b, c): t2 becomes (a, p, c), n = (p, b, c) takes (b, c)
-        set(t2, n1, t1, n, a_c);
-        set(n, n2, invalid_index, a_y, t2);
-        relink(a_y, b, c, t2, n);
-      } else {  // t2 = (b, a, c): t2 becomes (b, p, c), n = (p, a, c) takes (a, c)
-        set(t2, n2, invalid_index, n, a_c);
-        set(n, n1, t1, a_y, t2);
-        relink(a_y, a, c, t2, n);
-      }
-      const index_t t_ap = x_is_a ? t2 : n, t_pb = x_is_a ? n : t2;
-      A[t1][k1] = t_ap;
-      vt[a] = t_ap, vt[p] = t_ap, vt[b] = t_pb, vt[c] = t2;
-      bedge[p] = {t_pb, slot_of_edge(t_pb, p, b)};
-      bedge[b] = bedge[p];
-      bedge[a] = {invalid_index, -1};
-      ++zipped;
-      stack.assign({t2, n});
-      legalize(p, stack);
-      tips.push_back(p);
-    }
-    return zipped;
-  }
-
   // --- insertion primitives ---
   void split_triangle(index_t t, index_t p, std::vector<index_t>& stack) {
     const index_t a = T[t][0], b = T[t][1], c = T[t][2];
@@ -1204,7 +1101,6 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   mesh.d.vertex_hits = mesh.vertex_hits;
   if (options.delaunay_passes) mesh.global_pass();
   mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals);
-  if (options.zip_cracks) mesh.d.cracks_zipped = mesh.zip_cracks(stack);
   mesh.d.peeled = options.peel_boundary ? mesh.peel(std::cos(options.peel_angle_degrees * std::numbers::pi / 180.0)) : 0;
   if (mesh.d.peeled > 0) {
     // Compact the triangles, renumbering the adjacency (peeled triangles were unlinked already).
@@ -1224,8 +1120,6 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     for (index_t& t : mesh.vt)
       if (t != invalid_index) t = new_id[t];
   }
-  // Peeling exposes the inner side of a band along a chord it removed: zip again.
-  if (options.zip_cracks && mesh.d.peeled > 0) mesh.d.cracks_zipped += mesh.zip_cracks(stack);
 
   ReconstructedMesh out;
   out.diagnostics = mesh.d;

@@ -69,9 +69,6 @@ struct ReinsertOptions {
   /// peel_angle_degrees, is removed when that keeps the mesh manifold.
   bool peel_boundary = true;
   double peel_angle_degrees = 150.0;
-  /// Zip cracks along the boundary: where a boundary vertex's two boundary edges meet under a
-  /// small angle, the longer one's triangle is split at the shorter one's far end.
-  bool zip_cracks = true;
   /// Before the insertions, split each boundary edge of the site mesh from outside by the point
   /// of its ends' Voronoi regions beyond its middle, recursively, so that the boundary follows the
   /// sample's front before the interior fills in.
@@ -98,7 +95,6 @@ struct ReinsertDiagnostics {
   std::size_t attach_fallbacks = 0;    ///< attachments where no edge fit the free angles (the mesh folded already)
   std::size_t ears_closed = 0;         ///< cracks at a boundary vertex closed by an ear triangle
   std::size_t boundary_splits = 0;     ///< site boundary edges split from outside before the insertions (in `inserted`)
-  std::size_t cracks_zipped = 0;       ///< boundary chords split by the tip of a crack along them
   std::size_t peeled = 0;              ///< boundary triangles carved away after the insertions
   bool flip_cap_reached = false;       ///< safety cap on flips hit (mesh still valid, maybe not Delaunay)
 };
