@@ -8,6 +8,7 @@
 #include "lfsrecon/core/version.hpp"
 #include "lfsrecon/io/atomic_file.hpp"
 #include "lfsrecon/io/point_cloud_io.hpp"
+#include "lfsrecon/clean/clean_points.hpp"
 #include "lfsrecon/knn/knn.hpp"
 #include "lfsrecon/knn/knn_kdtree.hpp"
 #include "lfsrecon/knn/knn_wspd.hpp"
