@@ -77,6 +77,8 @@ TEST(SiteFaces, PlanarDiskIsOneDisk) {
   const auto c = mt::site_chain(s, 1.6 * 0.05, 3);
   const mt::Topo t = mt::topo(c.mesh.triangles);
   expect_manifold(t);
+  EXPECT_EQ(c.mesh.diagnostics.interior_loops, 0u);
+  EXPECT_EQ(c.mesh.diagnostics.holes_not_filled, 0u);
   EXPECT_EQ(t.euler, 1);
   EXPECT_EQ(t.loops, 1u);
   EXPECT_EQ(c.mesh.boundary_loops.size(), 1u);
@@ -103,6 +105,8 @@ TEST(SiteFaces, SphereIsClosedGenusZero) {
   const auto c = mt::site_chain(s, 1.6 * h, 3);
   const mt::Topo t = mt::topo(c.mesh.triangles);
   expect_manifold(t);
+  EXPECT_EQ(c.mesh.diagnostics.interior_loops, 0u);
+  EXPECT_EQ(c.mesh.diagnostics.holes_not_filled, 0u);
   EXPECT_EQ(t.euler, 2);
   EXPECT_EQ(t.boundary_edges, 0u);
   EXPECT_TRUE(c.mesh.boundary_loops.empty());
@@ -116,6 +120,8 @@ TEST(SiteFaces, TorusIsClosedGenusOne) {
   const auto c = mt::site_chain(s, 1.6 * 0.05, 3);
   const mt::Topo t = mt::topo(c.mesh.triangles);
   expect_manifold(t);
+  EXPECT_EQ(c.mesh.diagnostics.interior_loops, 0u);
+  EXPECT_EQ(c.mesh.diagnostics.holes_not_filled, 0u);
   EXPECT_EQ(t.euler, 0);
   EXPECT_EQ(t.boundary_edges, 0u);
   EXPECT_TRUE(t.consistent);
@@ -126,6 +132,8 @@ TEST(SiteFaces, CylinderHasTwoLoops) {
   const auto c = mt::site_chain(s, 1.6 * 0.05, 3);
   const mt::Topo t = mt::topo(c.mesh.triangles);
   expect_manifold(t);
+  EXPECT_EQ(c.mesh.diagnostics.interior_loops, 0u);
+  EXPECT_EQ(c.mesh.diagnostics.holes_not_filled, 0u);
   EXPECT_EQ(t.euler, 0);
   EXPECT_EQ(t.loops, 2u);
   EXPECT_EQ(c.mesh.boundary_loops.size(), 2u);
@@ -138,11 +146,67 @@ TEST(SiteFaces, MoebiusHasOneLoopAndIsNonOrientable) {
   const auto c = mt::site_chain(s, 1.6 * 0.04, 2);
   const mt::Topo t = mt::topo(c.mesh.triangles);
   expect_manifold(t);
+  EXPECT_EQ(c.mesh.diagnostics.interior_loops, 0u);
+  EXPECT_EQ(c.mesh.diagnostics.holes_not_filled, 0u);
   EXPECT_EQ(t.euler, 0);
   EXPECT_EQ(t.loops, 1u);
   EXPECT_EQ(c.mesh.boundary_loops.size(), 1u);
   EXPECT_FALSE(c.mesh.orientable);
   EXPECT_EQ(c.mesh.diagnostics.non_orientable_components, 1u);
+}
+
+// A site whose normal is wrong (here: lying in the surface) projects its candidates onto a plane
+// across the surface, so its umbrella agrees with no neighbour's; the hole around it is filled
+// without it. It must still end up in the mesh (absorbed by a 1-to-3 split), topology unchanged.
+TEST(SiteFaces, SiteWithBadNormalIsAbsorbed) {
+  mt::Sample s = mt::planar_disk(1.0, 0.05, 0.3);
+  const auto g = mt::radius_graph(s, 1.6 * 0.05);
+  const auto r = mt::regions(g, 3);
+  const auto adj = lfsrecon::site_adjacency(g, r.sites, r.owner);
+  // The site nearest the centre gets a normal in the plane of the disk.
+  std::size_t centre = 0;
+  for (std::size_t i = 1; i < adj.sites.size(); ++i)
+    if (s.p(adj.sites[i]).squaredNorm() < s.p(adj.sites[centre]).squaredNorm()) centre = i;
+  const std::size_t pc = adj.sites[centre];
+  s.normals[3 * pc] = 1.0f, s.normals[3 * pc + 1] = 0.0f, s.normals[3 * pc + 2] = 0.0f;
+  const lfsrecon::SiteMesh mesh = lfsrecon::site_faces(s.view(), s.normals, adj);
+  const mt::Topo t = mt::topo(mesh.triangles);
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 1);
+  EXPECT_EQ(t.loops, 1u);
+  EXPECT_EQ(t.components, 1u);
+  EXPECT_EQ(mesh.diagnostics.isolated_sites, 0u);
+  EXPECT_GE(mesh.diagnostics.sites_absorbed, 1u);
+  bool in_mesh = false;
+  for (const Triangle& tr : mesh.triangles)
+    in_mesh |= std::find(tr.begin(), tr.end(), static_cast<lfsrecon::index_t>(pc)) != tr.end();
+  EXPECT_TRUE(in_mesh);
+}
+
+// The same at the boundary: a rim site with a wrong normal is attached onto the boundary edge it
+// lies beyond (or split into a triangle it lies over); the disk stays one disk.
+TEST(SiteFaces, RimSiteWithBadNormalIsAbsorbed) {
+  mt::Sample s = mt::planar_disk(1.0, 0.05, 0.3);
+  const auto g = mt::radius_graph(s, 1.6 * 0.05);
+  const auto r = mt::regions(g, 3);
+  const auto adj = lfsrecon::site_adjacency(g, r.sites, r.owner);
+  std::size_t rim = 0;
+  for (std::size_t i = 1; i < adj.sites.size(); ++i)
+    if (s.p(adj.sites[i]).squaredNorm() > s.p(adj.sites[rim]).squaredNorm()) rim = i;
+  const std::size_t pr = adj.sites[rim];
+  const Eigen::Vector3d radial = s.p(pr).normalized();
+  for (int d = 0; d < 3; ++d) s.normals[3 * pr + static_cast<std::size_t>(d)] = static_cast<float>(radial[d]);
+  const lfsrecon::SiteMesh mesh = lfsrecon::site_faces(s.view(), s.normals, adj);
+  const mt::Topo t = mt::topo(mesh.triangles);
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 1);
+  EXPECT_EQ(t.loops, 1u);
+  EXPECT_EQ(t.components, 1u);
+  EXPECT_EQ(mesh.diagnostics.isolated_sites, 0u);
+  bool in_mesh = false;
+  for (const Triangle& tr : mesh.triangles)
+    in_mesh |= std::find(tr.begin(), tr.end(), static_cast<lfsrecon::index_t>(pr)) != tr.end();
+  EXPECT_TRUE(in_mesh);
 }
 
 TEST(SiteFaces, DeterministicForAnyThreadCount) {

@@ -4,4 +4,6 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-$root/build}"
 bash "$root/tools/build.sh" "$build" -DLFSRECON_BUILD_TESTS=ON -DLFSRECON_BUILD_TOOLS=ON
+# The real scans tests/test_scans.cpp reads (Debian's libcgal-demo data; LFSRECON_SCAN_DATA=skip to skip).
+bash "$root/tools/fetch_scan_data.sh"
 ctest --test-dir "$build" --output-on-failure -j "$(nproc)"

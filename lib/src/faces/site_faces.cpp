@@ -120,6 +120,109 @@ inline std::uint64_t tkey(Triangle t) {
   return (static_cast<std::uint64_t>(t[0]) << 42) ^ (static_cast<std::uint64_t>(t[1]) << 21) ^ t[2];
 }
 
+// Sites left in no triangle (their umbrella agreed with nobody's; the hole around them was filled
+// without them) are put back into the mesh without changing its topology, so that the site and
+// its region are used:
+//  * split: the site lies over a triangle whose corners are all among its candidates (its 2-ring):
+//    its projection falls inside (every barycentric coordinate >= kSplitMargin) and it is within
+//    half the triangle's longest edge of its plane; the nearest such triangle is split in three
+//    (V+1, E+3, F+2: chi kept). The site's own normal is not consulted: it is what failed.
+//  * attach: otherwise a boundary edge (u, v) with both ends among its candidates gets the
+//    triangle (v, u, s) when s lies beyond the edge in the plane of the triangle on it, within |uv|
+//    of its midpoint (V+1, E+2, F+1: chi and the number of loops kept); the nearest edge wins.
+// Sites are handled in index order, each seeing the triangles of those before it: deterministic.
+// Sequential: isolated sites are few (12 of 575 on the bunny scan at hops 3). Cost
+// O(#isolated * 2-ring size * star size).
+void absorb_isolated_sites(std::vector<Triangle>& tris, const std::vector<Vec3>& pos, const std::vector<index_t>& cand,
+                           const std::vector<std::size_t>& cand_off, SiteFacesDiagnostics& diag) {
+  constexpr double kSplitMargin = 0.02;   // keeps the three new triangles away from zero area
+  const std::size_t m = pos.size();
+  std::vector<std::vector<index_t>> star(m);
+  std::vector<std::uint8_t> used(m, 0);
+  for (std::size_t t = 0; t < tris.size(); ++t)
+    for (const index_t v : tris[t]) star[v].push_back(static_cast<index_t>(t)), used[v] = 1;
+  std::unordered_map<std::uint64_t, int> edge_count;
+  for (const Triangle& t : tris)
+    for (int e = 0; e < 3; ++e) ++edge_count[ekey(t[e], t[(e + 1) % 3])];
+  std::vector<index_t> stamp(m, invalid_index);
+  std::vector<index_t> seen_tri;
+  for (std::size_t s = 0; s < m; ++s) {
+    if (used[s]) continue;
+    const index_t tag = static_cast<index_t>(s);
+    for (std::size_t k = cand_off[s]; k < cand_off[s + 1]; ++k) stamp[cand[k]] = tag;
+    const Vec3& x = pos[s];
+    double best_split = std::numeric_limits<double>::infinity();
+    index_t split_tri = invalid_index;
+    double best_attach = std::numeric_limits<double>::infinity();
+    std::pair<index_t, index_t> attach_edge{invalid_index, invalid_index};
+    seen_tri.clear();
+    for (std::size_t k = cand_off[s]; k < cand_off[s + 1]; ++k)
+      for (const index_t t : star[cand[k]]) {
+        const Triangle& tr = tris[t];
+        if (stamp[tr[0]] != tag || stamp[tr[1]] != tag || stamp[tr[2]] != tag) continue;
+        if (std::find(seen_tri.begin(), seen_tri.end(), t) != seen_tri.end()) continue;
+        seen_tri.push_back(t);
+        const Vec3 &a = pos[tr[0]], &b = pos[tr[1]], &c = pos[tr[2]];
+        const Vec3 nt = (b - a).cross(c - a);
+        const double area2 = nt.norm();
+        if (!(area2 > 0)) continue;
+        const Vec3 nu = nt / area2;
+        const double longest = std::sqrt(std::max({(b - a).squaredNorm(), (c - b).squaredNorm(), (a - c).squaredNorm()}));
+        const double h = (x - a).dot(nu);
+        const Vec3 q = x - h * nu;
+        const double la = (c - b).cross(q - b).dot(nu) / area2, lb = (a - c).cross(q - c).dot(nu) / area2;
+        const double lc = 1.0 - la - lb;
+        if (std::min({la, lb, lc}) >= kSplitMargin && std::fabs(h) <= 0.5 * longest && std::fabs(h) < best_split) {
+          best_split = std::fabs(h);
+          split_tri = t;
+        }
+        for (int e = 0; e < 3; ++e) {
+          const index_t u = tr[e], v = tr[(e + 1) % 3], w = tr[(e + 2) % 3];
+          if (edge_count[ekey(u, v)] != 1) continue;
+          // s must lie beyond (u, v), on the side away from w, in the triangle's plane.
+          const Vec3 side = (pos[v] - pos[u]).cross(nu);  // points away from w for a CCW triangle
+          const double xs = (x - pos[u]).dot(side), ws = (pos[w] - pos[u]).dot(side);
+          if (!(xs > 0 && ws < 0)) continue;
+          const double d = (x - 0.5 * (pos[u] + pos[v])).norm();
+          if (d <= (pos[v] - pos[u]).norm() && d < best_attach) {
+            best_attach = d;
+            attach_edge = {u, v};
+          }
+        }
+      }
+    if (split_tri != invalid_index) {
+      const Triangle tr = tris[split_tri];
+      const index_t si = static_cast<index_t>(s);
+      tris[split_tri] = {tr[0], tr[1], si};
+      const index_t t1 = static_cast<index_t>(tris.size());
+      tris.push_back({tr[1], tr[2], si});
+      tris.push_back({tr[2], tr[0], si});
+      star[tr[2]].erase(std::find(star[tr[2]].begin(), star[tr[2]].end(), split_tri));
+      star[tr[0]].push_back(t1 + 1);
+      star[tr[1]].push_back(t1);
+      star[tr[2]].push_back(t1);
+      star[tr[2]].push_back(t1 + 1);
+      star[si] = {split_tri, t1, t1 + 1};
+      for (int e = 0; e < 3; ++e) edge_count[ekey(si, tr[e])] = 2;
+      used[s] = 1;
+      ++diag.sites_absorbed;
+    } else if (attach_edge.first != invalid_index) {
+      const auto [u, v] = attach_edge;
+      const index_t si = static_cast<index_t>(s);
+      const index_t t = static_cast<index_t>(tris.size());
+      tris.push_back({v, u, si});
+      star[u].push_back(t);
+      star[v].push_back(t);
+      star[si] = {t};
+      edge_count[ekey(u, v)] = 2;
+      edge_count[ekey(u, si)] = 1;
+      edge_count[ekey(v, si)] = 1;
+      used[s] = 1;
+      ++diag.sites_absorbed;
+    }
+  }
+}
+
 }  // namespace
 
 SiteMesh site_faces(const PointView& points, std::span<const float> normals, const SiteAdjacency& adjacency,
@@ -359,15 +462,9 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
       if (it == edge_tri.end()) return;  // not a loop of mesh edges
       (traverses(it->second, a, b) ? along : against) += 1;
     }
-    if (along > 0 && against > 0) {
-      ++diag.holes_not_filled;
-      return;
-    }
+    if (along > 0 && against > 0) return;
     std::vector<Triangle> add;
-    if (!triangulate_loop(loop, pos, edges, tri3, add)) {
-      ++diag.holes_not_filled;
-      return;
-    }
+    if (!triangulate_loop(loop, pos, edges, tri3, add)) return;
     ++diag.holes_filled;
     diag.fill_triangles += add.size();
     for (Triangle t : add) {
@@ -457,6 +554,9 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
   }
   diag.pinch_triangles_removed += remove_pinches(tris);
 
+  // ---- 3c. isolated sites ----
+  absorb_isolated_sites(tris, pos, cand, cand_off, diag);
+
   // ---- 4. orientation, loops, output in point indices ----
   const OrientationReport orep = orient_triangles(tris);
   diag.components = orep.components;
@@ -467,6 +567,15 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     for (const index_t s : t) used[s] = 1;
   for (std::size_t i = 0; i < m; ++i) diag.isolated_sites += used[i] == 0;
   out.boundary_loops = boundary_loops(tris);
+  // Counted on the result, not per attempt: a loop refused in one round may be filled in the next
+  // (or be re-tried several times), so only the loops still open and still eligible are holes.
+  for (const auto& loop : out.boundary_loops) {
+    std::size_t evidence = 0;
+    for (const index_t s : loop) evidence += site_open_evidence(s);
+    const bool interior = 2 * evidence < loop.size();
+    diag.interior_loops += interior;
+    diag.holes_not_filled += interior && loop.size() >= 3 && loop.size() <= options.max_fill_loop;
+  }
   for (auto& loop : out.boundary_loops)
     for (auto& s : loop) s = adjacency.sites[s];
   out.triangles = std::move(tris);

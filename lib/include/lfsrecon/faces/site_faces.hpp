@@ -28,6 +28,9 @@
 //    every triangle on the loop (else the loop runs around a fold and gluing a disk would make the
 //    surface non-orientable: refused). Then pinched vertices lose all but their largest fan and
 //    short loops are filled again (repair_rounds); a final pinch removal guarantees a manifold.
+//    Sites still in no triangle are then absorbed without changing the topology: into the
+//    triangle of their 2-ring they lie over (1-to-3 split), else onto the boundary edge they lie
+//    beyond (one new triangle); see absorb_isolated_sites in site_faces.cpp.
 // 4. Orientation by BFS per component; a non-orientable component (Möbius) is reported and left
 //    valid. Boundary loops are traced on the result.
 // Triangles use point indices. Complexity: O(sum over sites of d^2) for umbrellas (d = 2-ring
@@ -62,11 +65,17 @@ struct SiteFacesDiagnostics {
   std::size_t consensus_triangles = 0;    ///< triangles proposed by all three corners
   std::size_t holes_filled = 0;
   std::size_t fill_triangles = 0;
-  std::size_t holes_not_filled = 0;       ///< short, interior-looking loops without a valid triangulation
+  std::size_t holes_not_filled = 0;       ///< loops of the result that are short and interior-looking (fill refused)
+  /// Loops of the result, of any length, with fewer than half their sites showing boundary
+  /// evidence: holes the rules could not close. Measured 0 on the nine 20k blue-noise fixtures;
+  /// > 0 where the sites are too sparse for the surface (bunny and kitten scans at hops 3, whose
+  /// loops close with a finer subsample): a signal for the caller to refine.
+  std::size_t interior_loops = 0;
   std::size_t pinch_triangles_removed = 0;
+  std::size_t sites_absorbed = 0;         ///< isolated sites put into a triangle (split) or onto a boundary edge
   std::size_t components = 0;
   std::size_t non_orientable_components = 0;
-  std::size_t isolated_sites = 0;         ///< sites in no triangle
+  std::size_t isolated_sites = 0;         ///< sites in no triangle (after absorption)
 };
 
 struct SiteMesh {
