@@ -80,6 +80,8 @@ class BlueNoise : public ::testing::TestWithParam<Shape> {};
 TEST_P(BlueNoise, ExactTopologyManifoldAllPointsUsed) {
   const ShapeRun& r = run(GetParam(), 20000, Sampling::blue);
   expect_topology(r);
+  // The sites at the default 3 hops suffice for every fixture: adaptive_hops does not fire.
+  EXPECT_EQ(r.rec.diagnostics.hops_used, 3u);
   // Holes of more than a few spacings would show here even where the 1-spacing bound is missed.
   ASSERT_TRUE(r.eval.surface_to_mesh.has_value());
   EXPECT_LE(r.eval.surface_to_mesh->max, 2.0);

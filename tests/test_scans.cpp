@@ -154,23 +154,38 @@ TEST(Bunny, Manifold) {
   expect_manifold(bunny());
 }
 
-// Known gap (measured 2026-12-13 20:35, working tree of that time, default options): the clean
-// stage flags 550 of the 37 706 vertices as outliers (212 at the bottom, y < -0.4, 204 at the
-// ears, y > 0.3; bunny00 is a clean mesh's vertex set), so 576 points are unused, 6 components,
-// 6 boundary loops (source: 0), chi 6, mesh -> source 6.65 spacings, source -> mesh 5.95.
-// Without outlier removal (hops 3): 5 unused (reinsertion), 2 components (a site-mesh island at
-// the right ear), 2 loops, chi 2, mesh -> source 8.14, source -> mesh 1.91; the faces stage
-// reports 2 interior loops and 9 isolated sites absorbed (3 left). Cause: at hops 3 the sites are
-// too sparse for the ears (certified neighbours there 0.025 apart beside ones 0.07-0.11 apart
-// across the ear, normals 60-160 degrees apart). hops 2: 1 component, 0 loops, 2 unused,
-// mesh -> source 2.45; hops 1: see the FineSubsample tests below.
+// A clean scan has no outliers, whatever its density steps (bunny00 is a mesh's vertex set with a
+// coarsely filled bottom and dense ears; the kitten is a raw point set).
+TEST(Bunny, NoPointTakenForAnOutlierOrDuplicate) {
+  REQUIRE_SCAN(bunny_path());
+  EXPECT_EQ(bunny().rec.diagnostics.outliers, 0u);
+  EXPECT_EQ(bunny().rec.diagnostics.duplicates, 0u);
+}
+TEST(Kitten, NoPointTakenForAnOutlierOrDuplicate) {
+  REQUIRE_SCAN(kitten_path());
+  EXPECT_EQ(kitten().rec.diagnostics.outliers, 0u);
+  EXPECT_EQ(kitten().rec.diagnostics.duplicates, 0u);
+}
+
+// The default run lowers the subsample to 2 hops (adaptive_hops: the faces stage reports the
+// 3-hop sites too sparse for the ears) and comes out closed, one component, chi 2 like the source.
+TEST(Bunny, OneComponentWithTheSourceMeshsTopology) {
+  REQUIRE_SCAN(bunny_path());
+  const ScanRun& r = bunny();
+  EXPECT_EQ(r.rec.diagnostics.hops_used, 2u);
+  EXPECT_EQ(r.eval.topology.components, 1u);
+  expect_like_source(r);
+}
+
+// Known gap (measured 2026-12-13 21:00, default options, hops lowered to 2): 2 of 37 706 points
+// unused (reinsertion: their owner sites are in the site mesh, the walk fails), mesh -> source
+// max 2.45 spacings (p99 ~ 1e-14: the mesh is the source's triangulation but for a few
+// triangles), source -> mesh 0.59. Before the outlier test was made robust to density steps the
+// clean stage took 550 of these points for outliers (6 components); before adaptive_hops, at 3
+// hops: 2 components, 2 loops, mesh -> source 8.14.
 TEST(Bunny, DISABLED_AllPointsUsedOneComponent) {
   REQUIRE_SCAN(bunny_path());
   expect_all_points_one_component(bunny());
-}
-TEST(Bunny, DISABLED_BoundaryLoopsOfSourceMesh) {
-  REQUIRE_SCAN(bunny_path());
-  expect_like_source(bunny());
 }
 TEST(Bunny, DISABLED_WithinOneSpacingOfSourceMesh) {
   REQUIRE_SCAN(bunny_path());
@@ -184,13 +199,12 @@ TEST(Kitten, ManifoldAllPointsUsedOneComponent) {
   expect_all_points_one_component(r);
 }
 
-// Known gap (measured 2026-12-13 20:35, default options, hops 3): one boundary loop of 110
-// vertices, chi 1 (a sphere with a hole: the handle is lost). The site mesh (220 sites, mean
-// certified edge 0.096) cannot hold the handle: an interior loop of 15 sites where certified
-// neighbours 0.067 apart have PCA normals 158 degrees apart (3 isolated sites absorbed, 1 left).
-// hops 2: 2 components, chi 3; hops 1: closed, genus 1 (see below).
-TEST(Kitten, DISABLED_ClosedGenusOne) {
+// The default run lowers the subsample to 1 hop (at 3 hops the faces stage finds an interior
+// loop where the handle is: certified neighbours 0.067 apart with normals 158 degrees apart) and
+// comes out closed with genus 1.
+TEST(Kitten, ClosedGenusOne) {
   REQUIRE_SCAN(kitten_path());
+  EXPECT_EQ(kitten().rec.diagnostics.hops_used, 1u);
   expect_closed_genus_one(kitten());
 }
 

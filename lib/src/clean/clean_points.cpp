@@ -21,7 +21,10 @@
 //    between neighbours, so 3 leaves room for both. A volumetric outlier's r is about its distance
 //    to whatever is nearest, and within a few hops its rows reach the (much denser) surface. The
 //    minimum over hops, rather than the neighbours' median, is what catches outliers whose
-//    neighbours are mostly other outliers.
+//    neighbours are mostly other outliers. A candidate of the minimum test whose neighbours'
+//    median r is not as far below its own must also fail a sheet test (its neighbourhood is not a
+//    thin plane through it), since real scans have density steps the minimum test alone takes
+//    for outliers (bunny00: 550 false positives without it, 0 with it; recall unchanged).
 //    Off-surface: the point's distance e to the PCA plane of its k neighbours (itself left out;
 //    trimmed of up to k/4 neighbours beyond 3 RMS of the plane, so that other outliers among them
 //    neither tilt nor thicken it) exceeds `residual_sigmas` times their RMS distance t to that
@@ -305,49 +308,73 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
     m.swap(m2);
   }
   std::vector<double>().swap(m2);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const tbb::blocked_range<std::size_t>& b) {
-    for (std::size_t i = b.begin(); i != b.end(); ++i) {
-      if (r[i] > options.isolation_ratio * m[i]) {
-        kind[i] = OutlierKind::isolated;
-        continue;
-      }
-      // PCA of the neighbours, in coordinates relative to p (offsets of 1e7 would cancel digits).
-      const Eigen::Vector3d p = points.point(i);
-      std::array<Eigen::Vector3d, kMaxRow> q;
-      std::size_t cnt = 0;
-      for (index_t j : knn.neighbours(i)) {
-        if (j == invalid_index || cnt == kMaxRow) break;
-        q[cnt++] = points.point(j) - p;
-      }
-      if (cnt < 3) continue;
-      // e = |n . c| <= |c|: where the neighbours' centroid is within the r term of p (the
-      // interior of any surface), no plane can flag p and the eigen solve is skipped.
-      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-      for (std::size_t a = 0; a < cnt; ++a) centroid += q[a];
-      centroid /= static_cast<double>(cnt);
-      if (centroid.norm() <= options.residual_spacing * r[i]) continue;
-      std::array<bool, kMaxRow> use;
-      use.fill(true);
-      Plane pl = fit_plane(q, use, cnt);
-      // Trimmed refit: while the farthest neighbour lies beyond 3 RMS of the plane, it is taken
-      // for another outlier (they tilt and thicken the plane) and dropped, at most a quarter of
-      // the row - so that at a crease or a crossing the minority sheet cannot be trimmed away.
-      for (std::size_t dropped = 0; dropped < cnt / 4; ++dropped) {
-        double worst = -1;
-        std::size_t wa = 0;
-        for (std::size_t a = 0; a < cnt; ++a) {
-          const double d = use[a] ? std::abs(pl.normal.dot(q[a] - pl.centre)) : -1.0;
-          if (d > worst) {
-            worst = d;
-            wa = a;
-          }
+  // Distance e of p to its neighbours' trimmed PCA plane and that plane's RMS thickness, both in
+  // coordinates relative to p (offsets of 1e7 would cancel digits). False when the row is too short.
+  auto plane_test = [&](std::size_t i, double& e, double& thickness) {
+    const Eigen::Vector3d p = points.point(i);
+    std::array<Eigen::Vector3d, kMaxRow> q;
+    std::size_t cnt = 0;
+    for (index_t j : knn.neighbours(i)) {
+      if (j == invalid_index || cnt == kMaxRow) break;
+      q[cnt++] = points.point(j) - p;
+    }
+    if (cnt < 3) return false;
+    std::array<bool, kMaxRow> use;
+    use.fill(true);
+    Plane pl = fit_plane(q, use, cnt);
+    // Trimmed refit: while the farthest neighbour lies beyond 3 RMS of the plane, it is taken
+    // for another outlier (they tilt and thicken the plane) and dropped, at most a quarter of
+    // the row - so that at a crease or a crossing the minority sheet cannot be trimmed away.
+    for (std::size_t dropped = 0; dropped < cnt / 4; ++dropped) {
+      double worst = -1;
+      std::size_t wa = 0;
+      for (std::size_t a = 0; a < cnt; ++a) {
+        const double d = use[a] ? std::abs(pl.normal.dot(q[a] - pl.centre)) : -1.0;
+        if (d > worst) {
+          worst = d;
+          wa = a;
         }
-        if (worst <= 3 * pl.thickness + 0.01 * r[i]) break;
-        use[wa] = false;
-        pl = fit_plane(q, use, cnt);
       }
-      const double e = std::abs(pl.normal.dot(pl.centre));  // p is the origin here
-      if (e > options.residual_sigmas * pl.thickness + options.residual_spacing * r[i]) kind[i] = OutlierKind::off_surface;
+      if (worst <= 3 * pl.thickness + 0.01 * r[i]) break;
+      use[wa] = false;
+      pl = fit_plane(q, use, cnt);
+    }
+    e = std::abs(pl.normal.dot(pl.centre));  // p is the origin here
+    thickness = pl.thickness;
+    return true;
+  };
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const tbb::blocked_range<std::size_t>& b) {
+    std::array<double, kMaxRow> nr;
+    for (std::size_t i = b.begin(); i != b.end(); ++i) {
+      double e = 0, thickness = 0;
+      if (r[i] > options.isolation_ratio * m[i]) {
+        // A candidate by the minimum over hops. It is isolated outright when its neighbours'
+        // median r is as far below its own; else only when its neighbourhood is not a thin sheet
+        // through it: on real scans the density steps (the bunny's filled bottom, its ears) put
+        // hundreds of surface points past the minimum test (measured: 356-550 of bunny00's
+        // 37706), all with e and thickness below 0.06 r, while outliers hidden in a clump see a
+        // thick cloud and those alone by a surface lie off its plane.
+        std::size_t cnt = 0;
+        for (index_t j : knn.neighbours(i))
+          if (j != invalid_index && cnt < kMaxRow) nr[cnt++] = r[j];
+        std::nth_element(nr.begin(), nr.begin() + cnt / 2, nr.begin() + cnt);
+        const bool far_from_median = cnt > 0 && r[i] > options.isolation_ratio * nr[cnt / 2];
+        if (far_from_median || !plane_test(i, e, thickness) || e > options.sheet_tolerance * r[i] ||
+            thickness > options.sheet_tolerance * r[i]) {
+          kind[i] = OutlierKind::isolated;
+          continue;
+        }
+      } else {
+        // e = |n . c| <= |c|: where the neighbours' centroid is within the r term of p (the
+        // interior of any surface), no plane can flag p and the eigen solve is skipped.
+        Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+        std::size_t cnt = 0;
+        for (index_t j : knn.neighbours(i))
+          if (j != invalid_index && cnt < kMaxRow) centroid += points.point(j) - points.point(i), ++cnt;
+        if (cnt < 3 || (centroid / static_cast<double>(cnt)).norm() <= options.residual_spacing * r[i]) continue;
+        if (!plane_test(i, e, thickness)) continue;
+      }
+      if (e > options.residual_sigmas * thickness + options.residual_spacing * r[i]) kind[i] = OutlierKind::off_surface;
     }
   });
   return kind;

@@ -39,7 +39,14 @@ class StageRunner {
     struct Finish {
       StageRunner* self; std::size_t stage; std::chrono::steady_clock::time_point t0;
       ~Finish() {
-        self->times_.push_back({kStages[stage].name, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+        const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        // A stage run again (adaptive hops) adds to its time and not to the progress.
+        for (StageTime& st : self->times_)
+          if (st.name == kStages[stage].name) {
+            st.seconds += dt;
+            return;
+          }
+        self->times_.push_back({kStages[stage].name, dt});
         self->done_ += kStages[stage].weight;
       }
     } finish{this, stage, t0};
@@ -140,21 +147,29 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   hop_options.hops = options.hops;
   hop_options.seed = options.seed;
   hop_options.priorities = priorities;
-  const SubsampleResult subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });
-  out.diagnostics.subsample = subsample.diagnostics;
-  out.diagnostics.sites = subsample.sites.size();
-
   GraphVoronoiOptions voronoi_options;
   voronoi_options.priorities = priorities;
-  const GraphVoronoi voronoi = runner.run(4, [&] { return graph_voronoi(graph.graph, subsample.sites, points, voronoi_options); });
+  // Steps 3-6; repeated with one hop less while the faces stage reports the sites too sparse for
+  // the surface somewhere: open loops without boundary evidence, or sites no umbrella took (the
+  // bunny's ears and the kitten's handle at 3 hops; never on the fixtures, where both are 0).
+  SubsampleResult subsample;
+  GraphVoronoi voronoi;
+  SiteAdjacency adjacency;
+  SiteMesh site_mesh;
+  for (unsigned hops = std::max(1u, options.hops);; --hops) {
+    hop_options.hops = hops;
+    out.diagnostics.hops_used = hops;
+    subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });
+    voronoi = runner.run(4, [&] { return graph_voronoi(graph.graph, subsample.sites, points, voronoi_options); });
+    adjacency = runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
+    site_mesh = runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
+    const SiteFacesDiagnostics& fd = site_mesh.diagnostics;
+    if (!options.adaptive_hops || hops <= 1 || (fd.interior_loops == 0 && fd.sites_absorbed == 0)) break;
+  }
+  out.diagnostics.subsample = subsample.diagnostics;
+  out.diagnostics.sites = subsample.sites.size();
   out.diagnostics.voronoi = voronoi.diagnostics;
-
-  const SiteAdjacency adjacency =
-      runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
   out.diagnostics.adjacency = adjacency.diagnostics;
-
-  const SiteMesh site_mesh =
-      runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
   out.diagnostics.faces = site_mesh.diagnostics;
   out.diagnostics.site_triangles = site_mesh.triangles.size();
 

@@ -51,6 +51,9 @@ struct OutlierOptions {
   /// Isolated: k-th-neighbour distance > isolation_ratio x the smallest one within `hops` kNN hops.
   double isolation_ratio = 3.0;
   unsigned hops = 2;
+  /// ...and, unless its neighbours' median k-th distance is as far below, its neighbourhood is not
+  /// a thin sheet through it: distance to their plane or their RMS thickness > sheet_tolerance x r.
+  double sheet_tolerance = 0.1;
   /// Off-surface: distance to the neighbours' PCA plane > residual_sigmas x their RMS distance to
   /// it + residual_spacing x the point's k-th-neighbour distance.
   double residual_sigmas = 4.0;

@@ -45,6 +45,9 @@ struct ReconstructOptions {
   LfsOptions lfs{};
   NeighbourhoodGraphOptions graph{};      ///< c = 2.5
   unsigned hops = 3;                      ///< k of the k-hop-stable subsample
+  /// When the faces stage finds the sites too sparse for the surface (interior loops or isolated
+  /// sites), subsample again with one hop less (down to 1) and redo the stages up to the faces.
+  bool adaptive_hops = true;
   SiteAdjacencyOptions adjacency{};
   SiteFacesOptions faces{};
   ReinsertOptions reinsert{};
@@ -63,6 +66,7 @@ struct ReconstructDiagnostics {
   std::size_t outliers = 0;    ///< points removed as outliers (excluded)
   CleanDiagnostics clean;
   std::size_t sites = 0, site_triangles = 0;
+  unsigned hops_used = 0;      ///< the subsample's hop count after adaptive_hops (= options.hops if not lowered)
   LfsDiagnostics lfs;
   NeighbourhoodGraphDiagnostics graph;
   SubsampleDiagnostics subsample;
