@@ -108,18 +108,26 @@ double seconds_of(auto&& f) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-/// Alternates the raw read and read_point_cloud on the same file; reports both and their ratio.
+/// Alternates the raw read and read_point_cloud on the same file (both from the page cache: the file
+/// was just written and is re-read every iteration), swapping which goes first on every iteration so
+/// that neither always inherits the other's cache or allocator state; reports both and their ratio.
 void read_vs_raw(benchmark::State& state, const std::string& kind) {
   const std::string& path = file(kind);
   double raw = 0, parsed = 0;
   std::size_t bytes = 0;
+  bool raw_first = true;
   for (auto _ : state) {
-    raw += seconds_of([&] { bytes = raw_read(path); });
-    parsed += seconds_of([&] {
-      ReadResult r = read_point_cloud(path);
-      benchmark::DoNotOptimize(r.cloud.xyz.data());
-      if (r.cloud.size() != kPoints) state.SkipWithError("wrong point count");
-    });
+    auto time_raw = [&] { raw += seconds_of([&] { bytes = raw_read(path); }); };
+    auto time_parsed = [&] {
+      parsed += seconds_of([&] {
+        ReadResult r = read_point_cloud(path);
+        benchmark::DoNotOptimize(r.cloud.xyz.data());
+        if (r.cloud.size() != kPoints) state.SkipWithError("wrong point count");
+      });
+    };
+    if (raw_first) time_raw(), time_parsed();
+    else time_parsed(), time_raw();
+    raw_first = !raw_first;
   }
   const auto it = static_cast<double>(state.iterations());
   state.counters["raw_read_ms"] = 1e3 * raw / it;

@@ -448,4 +448,28 @@ TEST(FairSplitTree, SkewedInputKeepsLeafSizes) {
   for (index_t id : t.leaves) EXPECT_GE(t.nodes[id].size(), 17u);
 }
 
+// knn_wspd fills its output arrays beside the tree build; knn_from_tree (the query phase alone)
+// allocates them itself: both paths must give the same bytes, and a tree whose leaves are too small
+// for k is refused.
+TEST(FairSplitTree, QueryPhaseAloneMatchesKnnWspd) {
+  Cloud c = torus(8000, 110);
+  const Cloud dups = repeated(uniform_cube(200, 111), 5);
+  c.insert(c.end(), dups.begin(), dups.end());
+  const PointView v(c.data(), c.size() / 3);
+  for (std::size_t k : {4u, 16u}) {
+    lfsrecon::detail::FairSplitTreeOptions o;
+    o.min_leaf = k + 1;
+    o.parallel_cutoff = 700;
+    const auto t = lfsrecon::detail::build_fair_split_tree(v, o);
+    const auto np = lfsrecon::detail::near_leaf_pairs(t, 2.0, 700);
+    const KnnResult alone = lfsrecon::detail::knn_from_tree(t, np, k);
+    lfsrecon::KnnWspdOptions w;
+    w.k = k;
+    w.parallel_cutoff = 700;
+    expect_identical(lfsrecon::knn_wspd(v, w), alone, "knn_from_tree k=" + std::to_string(k));
+    if (k == 16) expect_matches_oracle(v, alone, k, "knn_from_tree", 200);
+    EXPECT_THROW((void)lfsrecon::detail::knn_from_tree(t, np, k + 1), lfsrecon::Error);
+  }
+}
+
 }  // namespace

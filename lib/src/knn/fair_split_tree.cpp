@@ -210,14 +210,6 @@ struct PairFinder {
 
 }  // namespace
 
-double box_distance2(const FstNode& a, const FstNode& b) noexcept {
-  double g[3];
-  for (int d = 0; d < 3; ++d) {
-    g[d] = std::max(std::max(b.lo[d] - a.hi[d], a.lo[d] - b.hi[d]), 0.0);  // branch-free gap
-  }
-  return g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-}
-
 FairSplitTree build_fair_split_tree(const PointView& points, const FairSplitTreeOptions& options) {
   if (options.min_leaf == 0) throw Error(ErrorCode::invalid_argument, "build_fair_split_tree: min_leaf must be >= 1");
   const std::size_t n = points.size();

@@ -112,35 +112,22 @@ inline bool knn_better(double d, index_t id, const KnnEntry& e) noexcept {
   return (d < e.d2) | ((d == e.d2) & (id < e.id));  // bitwise: no branch on the rare tie
 }
 
-/// Inserts (d, id) into the sorted row of length k, dropping the last entry. Precondition: (d, id)
-/// is better than row[k-1]. Two loops: the common strict-distance shift compares one double;
-/// equal distances (rare outside lattices) are then ordered by index.
-inline void knn_insert(KnnEntry* row, std::size_t k, double d, index_t id) noexcept {
-  std::size_t pos = k - 1;
-  while (pos > 0 && row[pos - 1].d2 > d) {
-    row[pos] = row[pos - 1];
-    --pos;
+/// Inserts (d, id) into the sorted row[0..count) (count <= k - 1 when the row is growing, count = k - 1
+/// to replace the last entry of a full row). Precondition: row[-1] is a sentinel with d2 = -inf and
+/// (d, id) is better than the entry it replaces. The sentinel ends both shift loops without a bound
+/// check; the strict-distance loop compares one double, equal distances (rare outside lattices) are
+/// then ordered by index.
+inline void knn_insert_at(KnnEntry* row, std::size_t count, double d, index_t id) noexcept {
+  KnnEntry* p = row + count;
+  while (p[-1].d2 > d) {
+    *p = p[-1];
+    --p;
   }
-  while (pos > 0 && row[pos - 1].d2 == d && row[pos - 1].id > id) {
-    row[pos] = row[pos - 1];
-    --pos;
+  while (p[-1].d2 == d && p[-1].id > id) {
+    *p = p[-1];
+    --p;
   }
-  row[pos] = KnnEntry{d, id};
-}
-
-/// Inserts (d, id) into the sorted prefix row[0..count) of a row that is not full yet (count < k):
-/// only the filled prefix is shifted, never the padding.
-inline void knn_insert_growing(KnnEntry* row, std::size_t count, double d, index_t id) noexcept {
-  std::size_t pos = count;
-  while (pos > 0 && row[pos - 1].d2 > d) {
-    row[pos] = row[pos - 1];
-    --pos;
-  }
-  while (pos > 0 && row[pos - 1].d2 == d && row[pos - 1].id > id) {
-    row[pos] = row[pos - 1];
-    --pos;
-  }
-  row[pos] = KnnEntry{d, id};
+  *p = KnnEntry{d, id};
 }
 
 }  // namespace lfsrecon::detail

@@ -24,6 +24,7 @@
 // pairs. Parallel with oneTBB (parallel_invoke above parallel_cutoff points); the output does not
 // depend on the thread count. Functions are reentrant; the returned structures are immutable data.
 #pragma once
+#include <algorithm>
 #include <cstddef>
 #include <vector>
 
@@ -70,7 +71,14 @@ struct NearPairs {
 };
 
 /// Squared distance between two nodes' boxes (0 if they overlap), computed as (gx²+gy²)+gz².
-[[nodiscard]] double box_distance2(const FstNode& a, const FstNode& b) noexcept;
+/// Inline: the pair search and the kNN kernel call it in their inner loops.
+[[nodiscard]] inline double box_distance2(const FstNode& a, const FstNode& b) noexcept {
+  double g[3];
+  for (int d = 0; d < 3; ++d) {
+    g[d] = std::max(std::max(b.lo[d] - a.hi[d], a.lo[d] - b.hi[d]), 0.0);  // branch-free gap
+  }
+  return g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+}
 
 /// Throws Error(invalid_argument) when separation < 2 or is not finite (the kNN argument needs s >= 2).
 NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation = 2.0,
