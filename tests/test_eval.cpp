@@ -644,7 +644,7 @@ TEST(ToJson, ExactKeysNullsAndValues) {
   const std::set<std::string> expected = {"vertices", "faces", "edges", "non_manifold_edges", "non_manifold_vertices",
                                           "boundary_edges", "boundary_loops", "components", "euler_characteristic",
                                           "orientable", "degenerate_faces", "duplicate_faces", "points_used",
-                                          "mesh_to_surface", "surface_to_mesh"};
+                                          "mesh_to_surface", "surface_to_mesh", "folded_faces"};
   std::set<std::string> keys;
   for (const auto& [k, v] : with_ref.items()) keys.insert(k);
   EXPECT_EQ(keys, expected);
@@ -662,6 +662,7 @@ TEST(ToJson, ExactKeysNullsAndValues) {
   EXPECT_TRUE(bare["points_used"].is_null());
   EXPECT_TRUE(bare["mesh_to_surface"].is_null());
   EXPECT_TRUE(bare["surface_to_mesh"].is_null());
+  EXPECT_TRUE(bare["folded_faces"].is_null());
   // Round trip of a double at full precision, and non-finite -> null.
   lfsrecon::MeshEvaluation ev;
   ev.points_used = 0.1;
@@ -723,6 +724,42 @@ TEST(EvaluateAnalytic, HoleAndBridgeAgainstAnalyticSphere) {
   EXPECT_LT(eh.mesh_to_surface->max, 0.2);
   EXPECT_GT(eb.mesh_to_surface->max, 5.0);
   EXPECT_LT(eb.surface_to_mesh->max, 0.2);
+}
+
+
+// A flap: one vertex of a hemisphere grid moved across the opposite edge of one of its faces turns
+// some faces over while the mesh stays consistently oriented; the errors barely change.
+TEST(EvaluateAnalytic, FoldedFacesCountsAFlapAndNothingElse) {
+  const lfsrecon::ShapeParams p = shape_of(lfsrecon::Shape::hemisphere);
+  const TriangleMesh m = lfsrecon::triangulate_surface(p, 32);
+  lfsrecon::EvalOptions o;
+  o.shape = p;
+  o.points = lfsrecon::PointView(m.vertices.data(), m.vertex_count());
+  o.min_surface_samples = 5000;
+  o.max_surface_samples = 20000;
+  const auto clean = lfsrecon::evaluate_mesh(m, o);
+  ASSERT_TRUE(clean.folded_faces.has_value());
+  EXPECT_EQ(*clean.folded_faces, 0u);
+  // Pick the face nearest the pole's neighbourhood (away from the rim) and push its first vertex
+  // through the opposite edge, staying on the sphere.
+  TriangleMesh flap = m;
+  std::size_t f = 0;
+  for (std::size_t i = 0; i < m.triangle_count(); ++i)
+    if (vert(m, m.triangles[3 * i]).z() > 0.5 && vert(m, m.triangles[3 * i]).z() < 0.8) { f = i; break; }
+  const index_t a = m.triangles[3 * f], b = m.triangles[3 * f + 1], c = m.triangles[3 * f + 2];
+  const Vector3d moved = (vert(m, b) + vert(m, c) - 0.6 * vert(m, a)).normalized();  // beyond edge (b, c)
+  for (int d = 0; d < 3; ++d) flap.vertices[3 * a + static_cast<std::size_t>(d)] = moved[d];
+  const auto folded = lfsrecon::evaluate_mesh(flap, o);
+  ASSERT_TRUE(folded.folded_faces.has_value());
+  EXPECT_GE(*folded.folded_faces, 1u);
+  EXPECT_LT(*folded.folded_faces, 12u);
+  EXPECT_LT(folded.mesh_to_surface->max, 0.5);
+  // Not defined for a non-orientable shape.
+  const lfsrecon::ShapeParams mp = shape_of(lfsrecon::Shape::moebius);
+  const TriangleMesh mm = lfsrecon::triangulate_surface(mp, 32);
+  o.shape = mp;
+  o.points = lfsrecon::PointView(mm.vertices.data(), mm.vertex_count());
+  EXPECT_FALSE(lfsrecon::evaluate_mesh(mm, o).folded_faces.has_value());
 }
 
 TEST(EvaluateAnalytic, TriangulatedShapesHaveTheirFacts) {

@@ -99,6 +99,8 @@ TEST_P(ClosedBounds, ErrorBothWays) {
   const ShapeRun& r = run(GetParam(), 20000, Sampling::blue);
   EXPECT_LE(r.eval.surface_to_mesh->max, 1.0);
   EXPECT_LE(r.eval.mesh_to_surface->max, 0.1);
+  ASSERT_TRUE(r.eval.folded_faces.has_value());
+  EXPECT_EQ(*r.eval.folded_faces, 0u);
 }
 INSTANTIATE_TEST_SUITE_P(Shapes, ClosedBounds, ::testing::Values(Shape::sphere, Shape::torus, Shape::ellipsoid),
                          shape_label);
@@ -145,6 +147,23 @@ TEST_P(BoundarySurfaceToMesh, DISABLED_AtMostOneSpacing) {
 INSTANTIATE_TEST_SUITE_P(Shapes, BoundarySurfaceToMesh,
                          ::testing::Values(Shape::disk, Shape::annulus, Shape::hemisphere, Shape::cylinder, Shape::moebius,
                                            Shape::saddle),
+                         shape_label);
+
+// Known gap (measured 2026-12-13 21:10, seeds 1 / 2, evaluator's folded_faces): a few flaps
+// folded back onto the mesh near the boundary, 2-3 spacings in from it on the disk: disk 2 / 5,
+// annulus 5 / 4, hemisphere 2 / 2, open cylinder 9 / 2, saddle 5 / 4 of about 39 500 faces
+// (closed shapes: 0, asserted above). The boundary refinement halved them on the curved rims
+// (hemisphere 26 / 10, cylinder 23 / 8 before).
+class BoundaryNoFold : public ::testing::TestWithParam<Shape> {};
+TEST_P(BoundaryNoFold, DISABLED_NoFaceFoldedOverItsNeighbours) {
+  for (std::uint64_t seed : {1u, 2u}) {
+    const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
+    ASSERT_TRUE(r.eval.folded_faces.has_value());
+    EXPECT_EQ(*r.eval.folded_faces, 0u) << "seed " << seed;
+  }
+}
+INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryNoFold,
+                         ::testing::Values(Shape::disk, Shape::annulus, Shape::hemisphere, Shape::cylinder, Shape::saddle),
                          shape_label);
 
 class Uniform : public ::testing::TestWithParam<Shape> {};

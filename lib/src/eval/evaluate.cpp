@@ -5,6 +5,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/parallel_sort.h>
 
 #include <algorithm>
@@ -12,6 +13,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
 #include <string>
 #include <vector>
@@ -170,6 +172,28 @@ MeshEvaluation evaluate_mesh(const TriangleMesh& mesh, const EvalOptions& option
       if (used[v]) on_ref.insert(on_ref.end(), ref.vertices.begin() + 3 * v, ref.vertices.begin() + 3 * v + 3);
   }
   out.mesh_to_surface = scaled(error_stats(d_ms), unit);
+  if (options.shape && surface_facts(*options.shape).orientable && out.topology.components == 1 &&
+      out.topology.consistently_oriented && mesh.triangle_count() > 0) {
+    const ShapeParams& shape = *options.shape;
+    const std::size_t nf = mesh.triangle_count();
+    const std::size_t against = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, nf, 4096), std::size_t{0},
+        [&](const tbb::blocked_range<std::size_t>& b, std::size_t acc) {
+          for (std::size_t f = b.begin(); f != b.end(); ++f) {
+            Eigen::Vector3d v[3];
+            for (int c = 0; c < 3; ++c) {
+              const std::size_t i = mesh.triangles[3 * f + static_cast<std::size_t>(c)];
+              v[c] = Eigen::Vector3d(mesh.vertices[3 * i], mesh.vertices[3 * i + 1], mesh.vertices[3 * i + 2]);
+            }
+            const Eigen::Vector3d centroid = (v[0] + v[1] + v[2]) / 3.0;
+            const Eigen::Vector3d n = (v[1] - v[0]).cross(v[2] - v[0]);
+            acc += n.dot(surface_normal(shape, closest_point(shape, centroid))) < 0;
+          }
+          return acc;
+        },
+        std::plus<>());
+    out.folded_faces = std::min(against, nf - against);
+  }
   const TriangleBvh bvh(mesh);
   const std::vector<double> d_sm = bvh.distances(PointView(on_ref.data(), on_ref.size() / 3));
   out.surface_to_mesh = scaled(error_stats(d_sm), unit);
@@ -210,6 +234,8 @@ std::string to_json(const MeshEvaluation& e) {
   detail::append_stats(s, e.mesh_to_surface);
   key("surface_to_mesh");
   detail::append_stats(s, e.surface_to_mesh);
+  key("folded_faces");
+  s += e.folded_faces ? std::to_string(*e.folded_faces) : std::string("null");
   s += '}';
   return s;
 }

@@ -51,6 +51,13 @@ struct MeshEvaluation {
   double spacing = 0;                          ///< the error unit (NaN when not needed/known)
   std::optional<ErrorStats> mesh_to_surface;   ///< mesh samples -> reference, in spacing units
   std::optional<ErrorStats> surface_to_mesh;   ///< reference samples -> mesh, in spacing units
+  /// Faces folded over their neighbours: against an orientable analytic shape, for a consistently
+  /// oriented mesh of one component, the faces whose normal points against the shape's normal at
+  /// the centroid's closest point, when most faces point along it (or the reverse). A flap folded
+  /// back onto the mesh is consistently oriented and close to the surface, so neither the
+  /// topology nor the two errors see it. Empty when not defined (no shape, non-orientable shape,
+  /// several components, inconsistent orientation).
+  std::optional<std::size_t> folded_faces;
 };
 
 /// Throws Error(invalid_argument) when both a shape and a reference mesh are given, when a
