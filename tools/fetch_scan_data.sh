@@ -3,8 +3,8 @@
 #   DEST/meshes/bunny00.off   (the Stanford bunny, a closed 37 706-vertex mesh)
 #   DEST/points_3/kitten.xyz  (the kitten, 5 210 points with normals)
 # Idempotent: the .deb is downloaded once into a cache folder (apt-get download, no root needed);
-# only these two files are extracted from the package's data.tar.gz; files already in place with
-# the expected checksum are left alone.
+# only these two files are extracted from the package's data.tar.gz; files already in place (present and
+# non-empty) are left alone, freshly extracted ones are checked against the expected sha256.
 # Usage: tools/fetch_scan_data.sh [DEST]
 #   DEST   data folder (default: $LFSRECON_SCAN_DATA, else /tmp/cgal/data) - what tests/test_scans reads
 # Environment: LFSRECON_SCAN_CACHE  where the .deb is kept (default: /tmp/cgal)

@@ -13,7 +13,6 @@
 #include <bit>
 #include <cmath>
 #include <cstdio>
-#include <functional>
 #include <limits>
 #include <string>
 #include <vector>
@@ -173,12 +172,14 @@ MeshEvaluation evaluate_mesh(const TriangleMesh& mesh, const EvalOptions& option
   }
   out.mesh_to_surface = scaled(error_stats(d_ms), unit);
   if (options.shape && surface_facts(*options.shape).orientable && out.topology.components == 1 &&
-      out.topology.consistently_oriented && mesh.triangle_count() > 0) {
+      out.topology.non_manifold_vertices == 0 && out.topology.consistently_oriented && mesh.triangle_count() > 0) {
     const ShapeParams& shape = *options.shape;
     const std::size_t nf = mesh.triangle_count();
-    const std::size_t against = tbb::parallel_reduce(
-        tbb::blocked_range<std::size_t>(0, nf, 4096), std::size_t{0},
-        [&](const tbb::blocked_range<std::size_t>& b, std::size_t acc) {
+    // (along, against) counts; faces with a zero or perpendicular normal count as neither.
+    using Counts = std::pair<std::size_t, std::size_t>;
+    const Counts counts = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, nf, 4096), Counts{0, 0},
+        [&](const tbb::blocked_range<std::size_t>& b, Counts acc) {
           for (std::size_t f = b.begin(); f != b.end(); ++f) {
             Eigen::Vector3d v[3];
             for (int c = 0; c < 3; ++c) {
@@ -187,12 +188,14 @@ MeshEvaluation evaluate_mesh(const TriangleMesh& mesh, const EvalOptions& option
             }
             const Eigen::Vector3d centroid = (v[0] + v[1] + v[2]) / 3.0;
             const Eigen::Vector3d n = (v[1] - v[0]).cross(v[2] - v[0]);
-            acc += n.dot(surface_normal(shape, closest_point(shape, centroid))) < 0;
+            const double d = n.dot(surface_normal(shape, centroid));  // normal at the closest point
+            acc.first += d > 0;
+            acc.second += d < 0;
           }
           return acc;
         },
-        std::plus<>());
-    out.folded_faces = std::min(against, nf - against);
+        [](Counts a, const Counts& b) { return Counts{a.first + b.first, a.second + b.second}; });
+    out.folded_faces = std::min(counts.first, counts.second);
   }
   const TriangleBvh bvh(mesh);
   const std::vector<double> d_sm = bvh.distances(PointView(on_ref.data(), on_ref.size() / 3));

@@ -130,25 +130,38 @@ inline std::uint64_t tkey(Triangle t) {
 //  * attach: otherwise a boundary edge (u, v) with both ends among its candidates gets the
 //    triangle (v, u, s) when s lies beyond the edge in the plane of the triangle on it, within |uv|
 //    of its midpoint (V+1, E+2, F+1: chi and the number of loops kept); the nearest edge wins.
-// Sites are handled in index order, each seeing the triangles of those before it: deterministic.
+// Sites are handled in coordinate order, each seeing the triangles of those before it:
+// deterministic and independent of the input order.
 // Sequential: isolated sites are few (12 of 575 on the bunny scan at hops 3). Cost
 // O(#isolated * 2-ring size * star size).
 void absorb_isolated_sites(std::vector<Triangle>& tris, const std::vector<Vec3>& pos, const std::vector<index_t>& cand,
                            const std::vector<std::size_t>& cand_off, SiteFacesDiagnostics& diag) {
   constexpr double kSplitMargin = 0.02;   // keeps the three new triangles away from zero area
   const std::size_t m = pos.size();
-  std::vector<std::vector<index_t>> star(m);
   std::vector<std::uint8_t> used(m, 0);
+  for (const Triangle& t : tris)
+    for (const index_t v : t) used[v] = 1;
+  // Isolated sites in coordinate order, not index order: a shuffled input then absorbs them in
+  // the same order (two of them may compete for one triangle or edge).
+  std::vector<index_t> isolated;
+  for (std::size_t s = 0; s < m; ++s)
+    if (!used[s]) isolated.push_back(static_cast<index_t>(s));
+  if (isolated.empty()) return;
+  std::sort(isolated.begin(), isolated.end(), [&](index_t a, index_t b) {
+    for (int c = 0; c < 3; ++c)
+      if (pos[a][c] != pos[b][c]) return pos[a][c] < pos[b][c];
+    return a < b;
+  });
+  std::vector<std::vector<index_t>> star(m);
   for (std::size_t t = 0; t < tris.size(); ++t)
-    for (const index_t v : tris[t]) star[v].push_back(static_cast<index_t>(t)), used[v] = 1;
+    for (const index_t v : tris[t]) star[v].push_back(static_cast<index_t>(t));
   std::unordered_map<std::uint64_t, int> edge_count;
   for (const Triangle& t : tris)
     for (int e = 0; e < 3; ++e) ++edge_count[ekey(t[e], t[(e + 1) % 3])];
   std::vector<index_t> stamp(m, invalid_index);
   std::vector<index_t> seen_tri;
-  for (std::size_t s = 0; s < m; ++s) {
-    if (used[s]) continue;
-    const index_t tag = static_cast<index_t>(s);
+  for (const index_t s : isolated) {
+    const index_t tag = s;
     for (std::size_t k = cand_off[s]; k < cand_off[s + 1]; ++k) stamp[cand[k]] = tag;
     const Vec3& x = pos[s];
     double best_split = std::numeric_limits<double>::infinity();

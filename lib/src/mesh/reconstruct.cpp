@@ -144,7 +144,6 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
 
   const std::vector<std::uint64_t> priorities = coordinate_priorities(points, options.seed);
   HopStableOptions hop_options;
-  hop_options.hops = options.hops;
   hop_options.seed = options.seed;
   hop_options.priorities = priorities;
   GraphVoronoiOptions voronoi_options;
@@ -156,7 +155,7 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   GraphVoronoi voronoi;
   SiteAdjacency adjacency;
   SiteMesh site_mesh;
-  for (unsigned hops = std::max(1u, options.hops);; --hops) {
+  for (unsigned hops = options.hops;; --hops) {
     hop_options.hops = hops;
     out.diagnostics.hops_used = hops;
     subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });

@@ -421,12 +421,18 @@ class FlipMesh {
   // attach one by one and leave the chord inside a stack of slivers that lies off a curved
   // surface and that no flip removes (measured: open cylinder, Möbius and hemisphere rims, 0.7-2.7
   // spacings mesh -> surface). While the site triangles are still fat, each boundary edge is split
-  // from outside by the unplaced point of its ends' Voronoi regions that lies beyond it, over its
-  // middle part, nearest its midpoint: t = (x, y, c) becomes (x, v, c), (v, y, c) and v joins the
-  // boundary. The two halves are refined in turn, so the boundary chain follows the sample's
-  // front before the interior is filled. Refused where the new triangles would turn against t or
-  // the PCA normals. Candidates in coordinate order, edges in triangle order: deterministic and
-  // independent of the input order. O(B · R) for B boundary edges and R points per region.
+  // from outside by the unplaced point of its ends' Voronoi regions that lies farthest beyond it
+  // over its middle part (or, with the φ stage's flags, a flagged point just inside it: on a
+  // curved rim the front's points lie off the chord's plane, not beyond it in that plane):
+  // t = (x, y, c) becomes (x, v, c), (v, y, c) and v joins the boundary - the local hull of the
+  // front, as in quickhull. The two halves are refined in turn, so the boundary chain follows the
+  // sample's front before the interior is filled. A candidate is refused where the new triangles
+  // would turn against t or the PCA normals. (A free-angle test at x and y, as attach() has, is
+  // sound in principle but measured worse: folded faces on the six boundary fixtures 2-9 -> 3-10
+  // per 20k points, since the refused points attach later, one by one.) Candidates in coordinate
+  // order, edges in triangle order:
+  // deterministic and independent of the input order. O(B · R) for B boundary edges and R points
+  // per region.
   std::size_t refine_boundary(std::span<const index_t> owner, std::span<const std::uint8_t> flagged) {
     const std::size_t n = P.size();
     // Voronoi regions as CSR: region_start[s] .. region_start[s + 1] in region_points.
@@ -492,6 +498,11 @@ class FlipMesh {
       if (!ok) continue;
       const index_t t1 = split_side(t, k, best);
       ++splits;
+      // split_side renumbers t's slots: t = (x, v, c), t1 = (v, y, c). t's other boundary edges,
+      // (c, x) and (y, c), are queued again under their new slots (stale entries are harmless:
+      // any boundary edge may be refined).
+      if (A[t][2] == invalid_index) work.emplace_back(t, 2);
+      if (A[t1][1] == invalid_index) work.emplace_back(t1, 1);
       work.emplace_back(t1, 0);  // (v, y)
       work.emplace_back(t, 0);   // (x, v), refined first
     }
@@ -996,7 +1007,8 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     mesh.d.inserted += mesh.d.boundary_splits;
   }
 
-  // Order: region, hop, index. Points already in the mesh (sites with triangles) are skipped.
+  // Order: region, hop, index. Points already in the mesh (sites with triangles, points placed by
+  // the boundary refinement) are skipped.
   std::vector<index_t> order;
   order.reserve(n);
   for (std::size_t v = 0; v < n; ++v) {
@@ -1117,8 +1129,6 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     }
     mesh.T.resize(w);
     mesh.A.resize(w);
-    for (index_t& t : mesh.vt)
-      if (t != invalid_index) t = new_id[t];
   }
 
   ReconstructedMesh out;

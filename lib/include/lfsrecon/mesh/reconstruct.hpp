@@ -45,8 +45,9 @@ struct ReconstructOptions {
   LfsOptions lfs{};
   NeighbourhoodGraphOptions graph{};      ///< c = 2.5
   unsigned hops = 3;                      ///< k of the k-hop-stable subsample
-  /// When the faces stage finds the sites too sparse for the surface (interior loops or isolated
-  /// sites), subsample again with one hop less (down to 1) and redo the stages up to the faces.
+  /// When the faces stage finds the sites too sparse for the surface (interior loops, or isolated
+  /// sites it had to absorb), subsample again with one hop less (down to 1) and redo the stages up
+  /// to the faces.
   bool adaptive_hops = true;
   SiteAdjacencyOptions adjacency{};
   SiteFacesOptions faces{};

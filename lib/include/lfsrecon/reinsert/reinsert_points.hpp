@@ -70,8 +70,9 @@ struct ReinsertOptions {
   bool peel_boundary = true;
   double peel_angle_degrees = 150.0;
   /// Before the insertions, split each boundary edge of the site mesh from outside by the point
-  /// of its ends' Voronoi regions beyond its middle, recursively, so that the boundary follows the
-  /// sample's front before the interior fills in.
+  /// of its ends' Voronoi regions farthest beyond its middle part (or a boundary-flagged point just
+  /// inside it), recursively, so that the boundary follows the sample's front before the interior
+  /// fills in.
   bool refine_boundary = true;
 };
 
@@ -111,7 +112,8 @@ struct ReconstructedMesh {
 /// `normals`: the φ stage's 3n PCA normals (unoriented), used by the fold tests next to the
 /// boundary and the long-edge repair (empty: the triangles' own normals are used, no repair);
 /// `boundary`: the φ stage's n boundary flags, which let the boundary refinement put flagged points
-/// that lie just inside a chord on the boundary (empty: only points beyond a chord are used).
+/// that lie just inside a chord on the boundary (empty, or not of size n: only points beyond a
+/// chord are used).
 /// Throws Error(invalid_argument) on size mismatches, a triangle index >= n, or an owner >= n (or
 /// with an infinite hop).
 ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
