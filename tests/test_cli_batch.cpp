@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "helpers/cli_runner.hpp"
 #include "helpers/scratch_dir.hpp"
 #include "lfsrecon/io/point_cloud_io.hpp"
 
@@ -22,38 +23,16 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct RunResult {
-  int status = -1;
-  std::string out, err;
-};
+using lfsrecon_test::RunResult;
+using lfsrecon_test::slurp;
+using lfsrecon_test::write_text;
 
 fs::path scratch_dir() { return fs::path(lfsrecon_test::scratch_dir("test_cli_batch")); }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-RunResult run(const std::string& args) {
-  const fs::path out = scratch_dir() / "stdout.txt", err = scratch_dir() / "stderr.txt";
-  const std::string cmd = std::string("'") + LFSRECON_CLI_PATH + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "' </dev/null";
-  const int raw = std::system(cmd.c_str());
-  RunResult r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + (WIFSIGNALED(raw) ? WTERMSIG(raw) : 0);
-  r.out = slurp(out);
-  r.err = slurp(err);
-  return r;
-}
+RunResult run(const std::string& args) { return lfsrecon_test::run_cli(scratch_dir(), args); }
 
 std::string path(const std::string& name) { return (scratch_dir() / name).string(); }
 std::string q(const std::string& s) { return "'" + s + "'"; }
-
-void write_text(const std::string& p, const std::string& text) {
-  std::ofstream f(p, std::ios::binary);
-  f << text;
-}
 
 std::vector<std::string> lines_starting_with(const std::string& text, const std::string& prefix) {
   std::vector<std::string> out;

@@ -108,13 +108,14 @@ INSTANTIATE_TEST_SUITE_P(Shapes, ClosedBounds, ::testing::Values(Shape::sphere, 
 // Surfaces with boundary, mesh -> surface (no triangle bridging across or beyond the boundary):
 // the bound holds, seeds 1 and 2, where the boundary refinement of the reinsertion leaves no
 // chord of the site mesh in place (lib/src/reinsert/reinsert_points.cpp, refine_boundary).
-class BoundaryMeshToSurface : public ::testing::TestWithParam<Shape> {};
-TEST_P(BoundaryMeshToSurface, AtMostATenthOfASpacing) {
+void expect_mesh_to_surface_within_a_tenth(Shape shape) {
   for (std::uint64_t seed : {1u, 2u}) {
-    const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
+    const ShapeRun& r = run(shape, 20000, Sampling::blue, seed);
     EXPECT_LE(r.eval.mesh_to_surface->max, 0.1) << "seed " << seed;
   }
 }
+class BoundaryMeshToSurface : public ::testing::TestWithParam<Shape> {};
+TEST_P(BoundaryMeshToSurface, AtMostATenthOfASpacing) { expect_mesh_to_surface_within_a_tenth(GetParam()); }
 INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurface,
                          ::testing::Values(Shape::disk, Shape::annulus, Shape::moebius, Shape::saddle), shape_label);
 
@@ -123,12 +124,7 @@ INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurface,
 // refinement: 0.07 / 1.51 and 0.90 / 2.66). What remains are interior triangles 9-12 spacings
 // long a few spacings from a curved rim, whose flips the fold tests refuse.
 class BoundaryMeshToSurfaceCurvedRim : public ::testing::TestWithParam<Shape> {};
-TEST_P(BoundaryMeshToSurfaceCurvedRim, DISABLED_AtMostATenthOfASpacing) {
-  for (std::uint64_t seed : {1u, 2u}) {
-    const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
-    EXPECT_LE(r.eval.mesh_to_surface->max, 0.1) << "seed " << seed;
-  }
-}
+TEST_P(BoundaryMeshToSurfaceCurvedRim, DISABLED_AtMostATenthOfASpacing) { expect_mesh_to_surface_within_a_tenth(GetParam()); }
 INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurfaceCurvedRim, ::testing::Values(Shape::hemisphere, Shape::cylinder),
                          shape_label);
 
