@@ -3,7 +3,8 @@
 //   Knn            all_knn alone (the baseline: the stage the cleaning is part of)
 //   ExactDups      exact_duplicates (the hash pass that runs before kNN)
 //   NearDups       near_duplicates from a precomputed kNN (scan of the first column)
-//   Outliers       find_outliers from a precomputed kNN (hops + PCA per point)
+//   Outliers       find_outliers from a precomputed kNN (hops + PCA per point + neighbours' vote)
+//   OutliersNoVote the same with vote_fraction = 1 (the criterion before the vote: its cost share)
 //   CleanPoints    clean_points = ExactDups + Knn + NearDups + Outliers on clean input
 // After the run a table prints each one's time as a percentage of Knn (medians over repetitions).
 #include <benchmark/benchmark.h>
@@ -78,6 +79,12 @@ void Outliers(benchmark::State& s) {
   (void)knn_of(static_cast<std::size_t>(s.range(0)));
   timed(s, "Outliers", [](std::size_t n) { return find_outliers(view(n), knn_of(n)); });
 }
+void OutliersNoVote(benchmark::State& s) {
+  (void)knn_of(static_cast<std::size_t>(s.range(0)));
+  OutlierOptions o;
+  o.vote_fraction = 1;
+  timed(s, "OutliersNoVote", [o](std::size_t n) { return find_outliers(view(n), knn_of(n), o); });
+}
 void CleanPoints(benchmark::State& s) {
   timed(s, "CleanPoints", [](std::size_t n) { return clean_points(view(n), KnnOptions{}, {}); });
 }
@@ -86,6 +93,7 @@ BENCHMARK(Knn)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRea
 BENCHMARK(ExactDups)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(NearDups)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(Outliers)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(OutliersNoVote)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(CleanPoints)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 double median(std::vector<double> v) {
@@ -104,7 +112,7 @@ int main(int argc, char** argv) {
     const double knn = median(g_times[std::string("Knn/") + n]);
     if (knn <= 0) continue;
     std::printf("n = %s: kNN %.1f ms", n, 1e3 * knn);
-    for (const char* name : {"ExactDups", "NearDups", "Outliers", "CleanPoints"}) {
+    for (const char* name : {"ExactDups", "NearDups", "Outliers", "OutliersNoVote", "CleanPoints"}) {
       const double t = median(g_times[std::string(name) + "/" + n]);
       if (t > 0) std::printf(", %s %.1f ms = %.1f%% of kNN", name, 1e3 * t, 100.0 * t / knn);
     }

@@ -3,12 +3,16 @@
 // version of the same algorithm: iterative eigen solver, polygons in heap std::vector per point,
 // no security-radius exit (clips by all k), every predicate on the exact expansion path (no filter),
 // atan2 + std::sort for the angular test. Reports points/s; the ratio is naive time / fast time.
+// cpu_ns_per_point is the process CPU time (all threads) per point: on a shared, oversubscribed
+// machine wall-clock rates drop with the load, while this stays near the idle-machine cost
+// (idle-machine rate on T threads is about T / cpu_ns_per_point, less the serial parts).
 // Run: bench_lfs --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <ctime>
 #include <random>
 #include <vector>
 
@@ -23,6 +27,12 @@
 namespace {
 
 using namespace lfsrecon;
+
+double process_cpu_ns() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e9 + static_cast<double>(t.tv_nsec);
+}
 using detail::HalfPlane;
 
 constexpr double kPi = 3.14159265358979323846;
@@ -140,10 +150,13 @@ void BM_EstimateLfs(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(0));
   const PointView view(f.xyz.data(), f.n);
   LfsResult res;
+  const double cpu0 = process_cpu_ns();
   for (auto _ : state) {
     res = run_with_threads(threads, [&] { return estimate_lfs(view, f.knn, {}); });
     benchmark::DoNotOptimize(res.phi.data());
   }
+  state.counters["cpu_ns_per_point"] =
+      (process_cpu_ns() - cpu0) / (static_cast<double>(state.iterations()) * static_cast<double>(f.n));
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * static_cast<std::int64_t>(f.n));
   state.counters["threads"] = threads;
   state.counters["mean_neighbours_clipped"] =
@@ -159,6 +172,7 @@ void BM_NaiveLfs(benchmark::State& state) {
   // The naive version is slow: time it on the first 200k points (rate is per point either way).
   const std::size_t m = 200000;
   std::vector<double> phi(m);
+  const double cpu0 = process_cpu_ns();
   for (auto _ : state) {
     run_with_threads(threads, [&] {
       tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 512), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -167,6 +181,8 @@ void BM_NaiveLfs(benchmark::State& state) {
     });
     benchmark::DoNotOptimize(phi.data());
   }
+  state.counters["cpu_ns_per_point"] =
+      (process_cpu_ns() - cpu0) / (static_cast<double>(state.iterations()) * static_cast<double>(m));
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * static_cast<std::int64_t>(m));
   state.counters["threads"] = threads;
   // Sanity: the naive φ agrees with the fast stage (same exact cell; eigen solvers differ in ulps).

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -187,6 +188,34 @@ TEST(FindOutliers, FarAndOffSurfacePointsAreFlagged) {
   EXPECT_NE(k[n0 + 1], OutlierKind::none);
   EXPECT_NE(k[n0 + 2], OutlierKind::none);
   EXPECT_EQ(count_flags(k), 3u) << "no surface point flagged";
+}
+
+// Pairs of outliers 5 and 6 spacings above the sphere, 4 spacings apart: each sees a small patch
+// of the sphere below plus the other, which turns its own PCA plane to contain the normal. The
+// sphere points' planes (they do not see the pair) vote them off. (Without the vote,
+// vote_fraction = 1: 19 of the 48 flagged.)
+TEST(FindOutliers, PairsHidingEachOtherAreFlaggedByTheNeighboursPlanes) {
+  SampleOptions o;
+  o.n = 6000;
+  o.sampling = Sampling::blue;
+  o.seed = 3;
+  o.compute_sampling_radius = false;
+  const SurfaceSample ss = sample_surface({Shape::sphere}, o);
+  Pts s;
+  s.xyz = ss.cloud.xyz;
+  const double h = ss.spacing;
+  const std::size_t n0 = s.size();
+  for (std::size_t c = 0; c < 24; ++c) {
+    const Vec3 a = s.p(c * 250).normalized();
+    const Vec3 t = a.cross(std::abs(a[0]) < 0.9 ? Vec3(1, 0, 0) : Vec3(0, 1, 0)).normalized();
+    s.add(a * (1 + 5 * h));
+    s.add((a + 4 * h * t).normalized() * (1 + 6 * h));
+  }
+  const std::vector<OutlierKind> k = find_outliers(s.view(), knn16(s));
+  std::size_t flagged = 0;
+  for (std::size_t i = n0; i < s.size(); ++i) flagged += k[i] != OutlierKind::none;
+  EXPECT_EQ(flagged, s.size() - n0);
+  EXPECT_EQ(count_flags(k), s.size() - n0) << "no sphere point flagged";
 }
 
 TEST(FindOutliers, DisabledByOptionsInCleanPoints) {

@@ -218,7 +218,7 @@ TEST(CliBatch, WholeJobProblemsAreRefusedBeforeAnyWork) {
 
 TEST(CliBatch, MemoryBudgetRefusesOnlyTheInputsThatDoNotFit) {
   const Inputs& in = inputs();
-  // A 200-point input fits a budget the 2500-point torus does not (estimates: 16 MiB + ~700 B/point).
+  // A 200-point input fits a budget the 2500-point torus does not (estimates: 16 MiB + ~320 B/point).
   write_text(path("tiny.xyz"), [] {
     std::string s;
     for (int i = 0; i < 20; ++i)

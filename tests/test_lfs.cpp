@@ -255,6 +255,31 @@ TEST(EstimateLfs, BitIdenticalForAnyThreadCount) {
   }
 }
 
+// The blended front estimate rests on the chord estimate: it is never smaller, both agree on which
+// samples fail Lemma 5 (finite) and which lie on the front (0), and φ, normals and status do not
+// depend on the estimate.
+TEST(EstimateLfs, FrontEstimatesAgreeOnTheFrontAndOnlyMoveTheFlag) {
+  const std::vector<double> xyz = jittered_cap(0.02, 1.0, 9);
+  const PointView v(xyz.data(), xyz.size() / 3);
+  const KnnResult knn = knn_of(xyz);
+  LfsOptions chord;
+  chord.front_estimate = FrontEstimate::chord;
+  const LfsResult a = estimate_lfs(v, knn, chord), b = estimate_lfs(v, knn, {});
+  std::size_t blended_larger = 0;
+  for (std::size_t i = 0; i < a.phi.size(); ++i) {
+    ASSERT_EQ(a.status[i], b.status[i]);
+    ASSERT_EQ(std::memcmp(&a.phi[i], &b.phi[i], sizeof(double)), 0) << i;
+    ASSERT_EQ(std::isfinite(a.front_distance[i]), std::isfinite(b.front_distance[i])) << i;
+    ASSERT_EQ(a.front_distance[i] == 0, b.front_distance[i] == 0) << i;
+    if (std::isfinite(a.front_distance[i])) {
+      EXPECT_GE(b.front_distance[i], a.front_distance[i]) << i;
+      blended_larger += b.front_distance[i] > a.front_distance[i];
+    }
+  }
+  EXPECT_GT(blended_larger, 0u);
+  EXPECT_EQ(a.diagnostics.failed_lemma5, b.diagnostics.failed_lemma5);
+}
+
 // φ is covariant under scaling and invariant under translation: all geometry is computed from
 // offsets relative to s, so only input rounding differs.
 TEST(EstimateLfs, ScaleAndTranslationInvariance) {
@@ -380,13 +405,18 @@ INSTANTIATE_TEST_SUITE_P(BlueNoise, BoundarySurfaces,
                          ::testing::Values(Shape::disk, Shape::annulus, Shape::hemisphere, Shape::cylinder, Shape::moebius));
 
 // Target: boundary flag precision and recall >= 0.95 against near_boundary (distance to the
-// boundary < spacing). NOT MET on every shape, hence disabled. Measured (n = 10000, seed 11,
-// boundary_band 0.8): disk P 0.943 R 0.956; annulus P 0.952 R 0.949; hemisphere P 0.950 R 0.954;
-// cylinder P 0.928 R 0.966; Moebius P 0.955 R 0.971. The flag estimates the distance to the
-// sample front, and the empty band between the front and the true boundary is random (up to about
-// one Poisson radius), so about 5% of samples near the threshold fall on the wrong side whichever
-// band is chosen (band 0.75: P ~0.97, R ~0.93; 0.85: P ~0.93, R ~0.96). The literal Lemma-5 flag
-// (boundary_band = inf) has R > 0.99 but P 0.45-0.60 (it marks about two spacings).
+// boundary < spacing). Kept disabled: met for this seed (11) but not for every seed. Measured with
+// the default front estimate (chord_and_support, boundary_band 0.9), n = 10000, seeds 11-14:
+// 19 of 20 shape/seed pairs meet it; seed 11: disk P 0.956 R 0.961, annulus 0.966/0.956, hemisphere
+// 0.950/0.950, cylinder 0.983/0.973, Moebius 0.965/0.979; the miss is cylinder seed 13, P 0.947
+// R 0.963. (The previous chord-only estimate with band 0.8 met it on 9 of 20, e.g. seed 11 disk
+// P 0.943, cylinder P 0.928; its best band over all 20 reached only min(P, R) = 0.938.) The limit
+// is the truth's threshold, not the front estimate: the empty band between the sample front and
+// the true boundary is random -- measured d - front_distance for samples failing Lemma 5 within
+// 2 spacings: 5% 0.02, median 0.17, 95% 0.50 spacings -- and cuts through the second row, so
+// ~5% of samples near the threshold fall on the wrong side whatever the band. Ignoring samples
+// within 0.25 spacings of the threshold, the chord rule already gives P >= 0.984, R = 1.000.
+// The literal Lemma-5 flag (boundary_band = inf) has R > 0.99 but P 0.45-0.60 (two spacings).
 class BoundaryFlag : public ::testing::TestWithParam<Shape> {};
 TEST_P(BoundaryFlag, DISABLED_PrecisionAndRecallAtLeast95Percent) {
   const Accuracy a = accuracy(GetParam(), 10000);

@@ -25,7 +25,7 @@ struct ShapeRun {
   MeshEvaluation eval;
 };
 
-ShapeRun compute(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed) {
+ShapeRun compute(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed, std::size_t region_points) {
   ShapeParams p;
   p.shape = shape;
   p = normalized(p);
@@ -38,7 +38,9 @@ ShapeRun compute(Shape shape, std::size_t n, Sampling sampling, std::uint64_t se
   so.lfs.surface_points = 2000;
   so.lfs.boundary_points = 256;
   ShapeRun r{sample_surface(p, so), {}, {}};
-  r.rec = reconstruct(r.sample.cloud.view());
+  ReconstructOptions ro;
+  if (region_points > 0) ro.reinsert.region_points = region_points;
+  r.rec = reconstruct(r.sample.cloud.view(), ro);
   EvalOptions eo;
   eo.points = r.sample.cloud.view();
   eo.shape = p;
@@ -47,11 +49,12 @@ ShapeRun compute(Shape shape, std::size_t n, Sampling sampling, std::uint64_t se
 }
 
 // Several suites look at the same reconstruction; each is computed once per test program.
-const ShapeRun& run(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed = 1) {
-  static std::map<std::tuple<Shape, std::size_t, Sampling, std::uint64_t>, ShapeRun> cache;
-  const auto key = std::make_tuple(shape, n, sampling, seed);
+// region_points 0: the default options.
+const ShapeRun& run(Shape shape, std::size_t n, Sampling sampling, std::uint64_t seed = 1, std::size_t region_points = 0) {
+  static std::map<std::tuple<Shape, std::size_t, Sampling, std::uint64_t, std::size_t>, ShapeRun> cache;
+  const auto key = std::make_tuple(shape, n, sampling, seed, region_points);
   auto it = cache.find(key);
-  if (it == cache.end()) it = cache.emplace(key, compute(shape, n, sampling, seed)).first;
+  if (it == cache.end()) it = cache.emplace(key, compute(shape, n, sampling, seed, region_points)).first;
   return it->second;
 }
 
@@ -103,6 +106,26 @@ TEST_P(ClosedBounds, ErrorBothWays) {
   EXPECT_EQ(*r.eval.folded_faces, 0u);
 }
 INSTANTIATE_TEST_SUITE_P(Shapes, ClosedBounds, ::testing::Values(Shape::sphere, Shape::torus, Shape::ellipsoid),
+                         shape_label);
+
+// The region-parallel reinsertion (at the default block size it starts at 131 072 points; here
+// blocks of 2000 points, 9 blocks, so most regions touch a block border): the same topology,
+// points used and mesh -> surface bound as the sequential insertion, and no folded face where the
+// sequential one has none.
+class RegionParallel : public ::testing::TestWithParam<Shape> {};
+TEST_P(RegionParallel, SameGuaranteesAsSequential) {
+  const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, 1, 2000);
+  EXPECT_GE(r.rec.diagnostics.reinsert.regions, 8u);
+  EXPECT_GT(r.rec.diagnostics.reinsert.deferred, 0u);
+  expect_topology(r);
+  EXPECT_LE(r.eval.mesh_to_surface->max, 0.1);
+  EXPECT_LE(r.eval.surface_to_mesh->max, 2.0);
+  if (r.sample.facts.boundary_loops == 0) {
+    ASSERT_TRUE(r.eval.folded_faces.has_value());
+    EXPECT_EQ(*r.eval.folded_faces, 0u);
+  }
+}
+INSTANTIATE_TEST_SUITE_P(Shapes, RegionParallel, ::testing::Values(Shape::sphere, Shape::torus, Shape::disk, Shape::moebius),
                          shape_label);
 
 // Surfaces with boundary, mesh -> surface (no triangle bridging across or beyond the boundary):

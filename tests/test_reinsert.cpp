@@ -32,10 +32,10 @@ struct Full {
   lfsrecon::ReconstructedMesh out;
   std::vector<Triangle> tris;
 };
-Full full(const mt::Sample& s, double radius, unsigned k) {
+Full full(const mt::Sample& s, double radius, unsigned k, const lfsrecon::ReinsertOptions& options = {}) {
   Full f;
   f.chain = mt::site_chain(s, radius, k);
-  f.out = lfsrecon::reinsert_points(s.view(), f.chain.graph, f.chain.reg.owner, f.chain.reg.hop, f.chain.mesh);
+  f.out = lfsrecon::reinsert_points(s.view(), f.chain.graph, f.chain.reg.owner, f.chain.reg.hop, f.chain.mesh, options);
   f.tris = mt::triangles_of(f.out.mesh);
   return f;
 }
@@ -151,6 +151,71 @@ TEST(Reinsert, DeterministicForAnyThreadCount) {
   for (int threads : {1, 2, 8}) {
     tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
     res.push_back(full(s, 0.08, 3).out.mesh.triangles);
+  }
+  EXPECT_EQ(res[0], res[1]);
+  EXPECT_EQ(res[0], res[2]);
+}
+
+// The region-parallel insertion (blocks of `region_points` points, two parallel rounds, the rest
+// in order) must give a mesh as valid as the sequential one: same topology, every point used, a
+// planar sample still Delaunay, and the same bytes for any thread count. Small blocks, so that
+// many points sit at block borders and both rounds defer some.
+lfsrecon::ReinsertOptions small_blocks(std::size_t points = 150) {
+  lfsrecon::ReinsertOptions o;
+  o.region_points = points;
+  return o;
+}
+
+TEST(ReinsertRegions, PlanarDiskIsDelaunayAndComplete) {
+  const mt::Sample s = mt::planar_disk(1.0, 0.05, 0.4);
+  const Full f = full(s, 1.6 * 0.05, 3, small_blocks(300));
+  const auto& d = f.out.diagnostics;
+  EXPECT_GE(d.regions, 4u);
+  EXPECT_GT(d.deferred, 0u);
+  EXPECT_LT(d.deferred, s.size() * 3 / 4);  // most points went in during the first round
+  EXPECT_LE(d.deferred_twice, d.deferred);
+  const mt::Topo t = mt::topo(f.tris);
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 1);
+  EXPECT_EQ(t.loops, 1u);
+  EXPECT_TRUE(t.consistent);
+  EXPECT_EQ(f.out.used_points, s.size());
+  EXPECT_GE(worst_delaunay_violation(s, f.tris), -1e-9);
+  EXPECT_EQ(f.out.mesh.vertices, s.xyz);
+}
+
+TEST(ReinsertRegions, KeepsTopologyOfClosedAndBoundedShapes) {
+  struct Case {
+    mt::Sample s;
+    double radius;
+    long euler;
+    std::size_t loops;
+    bool orientable;
+  };
+  std::vector<Case> cases;
+  cases.push_back({mt::sphere(3000), 1.6 * std::sqrt(4 * std::numbers::pi / 3000.0), 2, 0, true});
+  cases.push_back({mt::cylinder(0.5, 1.5, 0.05), 0.08, 0, 2, true});
+  cases.push_back({mt::torus(1.0, 0.35, 0.05), 0.08, 0, 0, true});
+  cases.push_back({mt::moebius(1.0, 0.35, 0.04), 1.6 * 0.04, 0, 1, false});
+  for (const Case& c : cases) {
+    const Full f = full(c.s, c.radius, c.orientable ? 3 : 2, small_blocks());
+    EXPECT_GT(f.out.diagnostics.regions, 1u);
+    const mt::Topo t = mt::topo(f.tris);
+    expect_manifold(t);
+    EXPECT_EQ(t.euler, c.euler);
+    EXPECT_EQ(t.loops, c.loops);
+    EXPECT_EQ(f.out.boundary_loops.size(), c.loops);
+    EXPECT_EQ(f.out.orientable, c.orientable);
+    EXPECT_EQ(f.out.used_points, c.s.size());
+  }
+}
+
+TEST(ReinsertRegions, DeterministicForAnyThreadCount) {
+  const mt::Sample s = mt::torus(1.0, 0.35, 0.05);
+  std::vector<std::vector<index_t>> res;
+  for (int threads : {1, 2, 8}) {
+    tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+    res.push_back(full(s, 0.08, 3, small_blocks()).out.mesh.triangles);
   }
   EXPECT_EQ(res[0], res[1]);
   EXPECT_EQ(res[0], res[2]);

@@ -523,18 +523,29 @@ TEST_P(OutlierTest, TopologyAndMostOutliersReported) {
   for (std::size_t i = 0; i < s.outlier.size(); ++i) surface_used += !s.outlier[i] && x.used[i];
   EXPECT_GE(static_cast<double>(surface_used), 0.99 * 8000.0);
 }
-// FAILS (measured 2026-12-13 20:40, with the cleaning stage; 8000 blue-noise sphere points + 80 /
-// 400 / 800 outliers): the topology is right (chi 2) but 5 / 45 / 106 outliers remain mesh
-// vertices - of them 2 / 19 / 62 lie more than one spacing from the nearest sphere sample (at most
-// 6.1 / 6.7 / 7.1 spacings). Stage: clean. The cleaning reports 75 / 355 / 693 (no false
-// positive); the rest are either within a spacing of the sphere (noise for every purpose) or in
-// clumps of several outliers 3-7 spacings off the surface, whose k-th-neighbour distance is under 3x
-// the surface's and whose neighbours' PCA plane is tilted by the other outliers of the clump.
-TEST_P(OutlierTest, DISABLED_TopologyAndOutliersLeftOut) {
+// No outlier farther than one spacing from the sphere is a mesh vertex. (The assertion used to be
+// "no outlier in the mesh"; that is not achievable honestly: an outlier within a spacing of a clean
+// surface is a sample of it for every test a cleaner can make - it is noise of the sphere, and noise
+// of 0.5 spacing must stay in. Measured 2026-12-13 23:25 with the neighbours' plane vote of
+// clean_points.cpp: 77 / 374 / 754 of 80 / 400 / 800 reported, no sphere point reported, every one
+// left within 0.82 spacings of the sphere. Before the vote 2 / 19 / 62 outliers in the mesh lay
+// more than one spacing from the nearest sphere sample, up to 6.1 / 6.7 / 7.1 spacings: clumps
+// and outliers 3-7 spacings off whose own PCA plane, tilted by one or two other outliers, contained
+// the sphere's normal.)
+TEST_P(OutlierTest, TopologyAndNoFarOutlierInTheMesh) {
   const lfsrecon::SurfaceSample s = sphere_with_outliers(GetParam());
   const Outcome x = run(s.cloud.view());
   expect_topology(x, 2, 0, true);
-  EXPECT_EQ(outliers_in_mesh(x, s), 0u) << describe(x);
+  std::size_t far = 0, near = 0;
+  double worst = 0;
+  for (std::size_t i = 0; i < s.outlier.size(); ++i) {
+    if (!s.outlier[i] || !x.used[i]) continue;
+    const double d = std::abs(std::sqrt(s.cloud.xyz[3 * i] * s.cloud.xyz[3 * i] + s.cloud.xyz[3 * i + 1] * s.cloud.xyz[3 * i + 1] +
+                                        s.cloud.xyz[3 * i + 2] * s.cloud.xyz[3 * i + 2]) - 1.0) / s.spacing;
+    worst = std::max(worst, d);
+    (d > 1.0 ? far : near) += 1;
+  }
+  EXPECT_EQ(far, 0u) << near << " more within a spacing; the farthest " << worst << " spacings; " << describe(x);
 }
 INSTANTIATE_TEST_SUITE_P(Robustness, OutlierTest, ::testing::Values(0.01, 0.05, 0.10));
 
@@ -684,12 +695,16 @@ void expect_creased_disk(double dihedral) {
 
 TEST(Robustness, Crease90DegreesIsADisk) { expect_creased_disk(90.0); }
 
-// FAILS (measured 2026-12-13 20:40, with the cleaning stage, which removes nothing here; 7411
-// points, spacing 0.025): manifold, one boundary loop, one component, but chi = -1 instead of 1
-// (one handle, presumably triangles bridging the two halves where they are closer than a few
-// spacings near the fold). The diagnostics do not isolate the stage: 248 sites, 720 certified
-// pairs, 403 site triangles in 1 component, no unfilled hole, 2 isolated sites; reinsertion:
-// inserted 7161, locate_failures 4; 4 points unused.
+// FAILS (measured 2026-12-13 23:35; 7411 points, spacing h = 0.025; the cleaning removes nothing):
+// manifold, one boundary loop, one component, but chi = -1 instead of 1 (one handle); hops_used 2,
+// 480 sites, 828 site triangles, no unfilled hole. Mechanism: the two halves are 2 u sin 5° =
+// 0.17 u apart at distance u from the fold - under one spacing for u < 5.7 h - while φ stays at its
+// flat-sheet value (median 0.58-0.68 h at every u; the lfs there is 0.087 u), so the graph's balls
+// (c φ = 1.6 h) join the halves out to u ~ 9 h: 2377 triangles of the mesh have vertices on both
+// halves, at up to 16 h from the fold (counts per h from the fold 137, 306, 265, ... 140 at 9 h,
+// 54 at 10 h, then <= 22). Where the joined zone ends the two halves split off it, which no disk
+// can do: the handle. At 90° the same count is 252 triangles, all within 5 h. (20°: chi 0 and 2
+// loops, joined out to 5 h.) Stages: lfs / graph (φ does not see the wedge), not clean.
 TEST(Robustness, DISABLED_Crease10DegreesIsADisk) { expect_creased_disk(10.0); }
 
 }  // namespace

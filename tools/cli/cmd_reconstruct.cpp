@@ -22,6 +22,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #include "cli_common.hpp"
 #include "lfsrecon/core/error.hpp"
@@ -34,15 +37,15 @@ namespace lfsrecon::cli {
 namespace {
 namespace fs = std::filesystem;
 
-// Memory model of one reconstruction, fitted to the peak RSS of `lfsrecon reconstruct --report` on
-// blue-noise torus samples written by `lfsrecon sample --no-sampling-radius` (PLY with normals, lfs,
-// boundary, outlier), 2 threads: 76.5 MB at 1e5 points and 677.9 MB at 1e6, i.e. 668 bytes per point
-// over a 9.7 MB base; k = 8 / 32 at 1e5 moved the peak by 10.8 / 11.4 bytes per point per neighbour
-// (the kNN table, u32 index + f64 distance per neighbour, lives through most stages). The constants
-// round these up (about 5% over at 1e6, 13% at 1e5) so that a refused input really would not fit:
-// peak = kBaseBytes + n * (kBytesPerPoint + kBytesPerPointPerK * (k - 16)).
+// Memory model of one reconstruction, fitted to the peak RSS (/usr/bin/time -v) of `lfsrecon
+// reconstruct --threads 2` on jittered-grid torus samples (bench_memory --generate, float xyz),
+// 2026-12-13: 283 MB at 1e6 points, 2.77 GB at 1e7 (283 B/point), the peak in the reinsertion
+// stage; the kNN stage's (12 bytes per neighbour: u32 index + f64 distance, alive until the graph)
+// is 270 B/point at k = 16 and overtakes it for larger k. So
+// peak = kBaseBytes + n * (kBytesPerPoint + kBytesPerPointPerK * max(k - 16, 0)), about 10% over
+// the measurement, so that a refused input really would not fit.
 constexpr double kBaseBytes = 16.0 * 1024 * 1024;
-constexpr double kBytesPerPoint = 700.0;
+constexpr double kBytesPerPoint = 320.0;
 constexpr double kBytesPerPointPerK = 12.0;
 
 struct ReconstructArgs {
@@ -57,8 +60,8 @@ struct ReconstructArgs {
 };
 
 std::uint64_t memory_estimate(std::uint64_t points, std::size_t k) {
-  const double per_point = kBytesPerPoint + kBytesPerPointPerK * (static_cast<double>(k) - 16.0);
-  return static_cast<std::uint64_t>(kBaseBytes + static_cast<double>(points) * std::max(per_point, 64.0));
+  const double per_point = kBytesPerPoint + kBytesPerPointPerK * std::max(static_cast<double>(k) - 16.0, 0.0);
+  return static_cast<std::uint64_t>(kBaseBytes + static_cast<double>(points) * per_point);
 }
 
 // Refuses an input whose estimate exceeds the budget; records the estimate in the report.
@@ -70,6 +73,18 @@ void check_budget(const ReconstructArgs& args, const std::string& input, std::ui
   throw Error(ErrorCode::resource, input + ": needs about " + format_bytes(estimate) + " (" + std::to_string(points) +
                                        " points" + (from_header ? " announced" : "") + ", k = " + std::to_string(args.k) +
                                        ") but --max-memory is " + format_bytes(args.budget) + "; not started");
+}
+
+// glibc raises its mmap threshold to the size of each large block freed (up to 32 MiB), after
+// which blocks of a few MiB (per-block and per-thread scratch of the stages) come from the heap
+// and the arenas and stay resident after they are freed: 50 bytes per point of the peak at 1e6
+// points (338 -> 294 B/point VmHWM, torus, 2 threads). A fixed threshold keeps every block of
+// 1 MiB or more in its own mapping, returned to the system when freed. Process-wide, which suits
+// the CLI (the library itself never changes global state).
+void return_large_blocks_to_the_system() {
+#ifdef __GLIBC__
+  mallopt(M_MMAP_THRESHOLD, 1 << 20);
+#endif
 }
 
 std::string lower_extension(const std::string& path) {
@@ -134,7 +149,8 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
                     {"flips_refused_fold", d.reinsert.flips_refused_fold}, {"seam_moves", d.reinsert.seam_moves},
                     {"flip_cap_reached", d.reinsert.flip_cap_reached}, {"ears_closed", d.reinsert.ears_closed},
                     {"long_edge_flips", d.reinsert.long_edge_flips}, {"attach_fallbacks", d.reinsert.attach_fallbacks},
-                    {"boundary_splits", d.reinsert.boundary_splits},
+                    {"boundary_splits", d.reinsert.boundary_splits}, {"regions", d.reinsert.regions},
+                    {"deferred", d.reinsert.deferred}, {"deferred_twice", d.reinsert.deferred_twice},
                     {"peeled", d.reinsert.peeled}}},
   };
 }
@@ -154,6 +170,10 @@ void reconstruct_one(const ReconstructArgs& args, const std::string& input, cons
   ReadResult in = report.stage("read", [&] { return read_point_cloud(input); });
   report.set_input_diagnostics(input, in);
   check_budget(args, input, in.cloud.size(), false, report);
+  // Only the coordinates are read from here on: the file's normals and extra properties (up to
+  // 60 bytes per point for a `lfsrecon sample` file) would otherwise stay alive through the run.
+  std::vector<float>().swap(in.cloud.normals);
+  std::vector<VertexProperty>().swap(in.cloud.properties);
 
   ReconstructOptions options;
   options.knn.k = args.k;
@@ -421,6 +441,7 @@ Subcommand register_reconstruct(CLI::App& app) {
   sub->add_flag("--progress", args->progress, "Progress on stderr even when it is not a terminal");
   add_shared_options(*sub, args->shared);
   return {sub, [args, format, max_memory] {
+            return_large_blocks_to_the_system();
             if (max_memory->count() > 0) {
               const auto b = parse_byte_size(args->max_memory);
               if (!b) {

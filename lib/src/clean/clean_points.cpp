@@ -35,18 +35,36 @@
 //    Only points whose neighbours' centroid c lies farther than residual_spacing x r from them are
 //    judged (e <= |c| for the untrimmed plane): that skips the eigen solves in every surface's
 //    interior, where the neighbours surround the point.
+//    Neighbours' vote (the off-surface criterion seen from the other side): a point a few
+//    spacings off a surface has, as its k nearest, a small patch of the surface right below it
+//    plus any outlier near it, and one or two of those outweigh the patch in the covariance: its
+//    own plane turns to contain the normal and e ~ 0. The surface points of its row do not have it
+//    in theirs, so their planes are the surface's. A point its own plane keeps but that lies off
+//    the planes of more than vote_fraction (3/4) of its unflagged neighbours, by the same bound with
+//    the larger of the two r (a sparse point next to a dense patch sees the patch's curvature over
+//    its own r), is off-surface. At a boundary, a crease, a crossing or a thin plate the point lies
+//    on the planes of its own side, which hold more than a quarter of its row (a near-crease plane
+//    is thick and holds it anyway); 1/2 instead of 3/4 took 5-6 points of bunny00 and armadillo
+//    lying by another sheet of the surface (6-7 of 16 votes on their own sheet), 3/4 none, with
+//    the same recall. Only the points whose own plane was fitted are put to the vote: k fits each.
 //  * Several rounds: once the outliers found are removed, the rows of the rest are recomputed and
 //    both criteria applied again - outliers in a clump hide one another (each is "surface" to the
 //    others' planes and spacing) until the clump is thinned.
 // Measured (2026-12-13, defaults, k = 16; scratch driver over the fixtures of the tests):
 //  false positives 0 on the nine test_reconstruct_shapes shapes at 20k blue noise, the sphere, disk
 //  and Möbius strip at 50k area-uniform and 20k adaptive, Gaussian noise 0.1 / 0.2 spacing at 50k,
-//  and test_robustness's density 1000:1, noise 0.25 / 0.5, 90° and 10° creases, crossing sheets,
-//  thin plate, 1e7 offset and flat square. Largest isolation ratio on them 2.94 (uniform disk,
-//  boundary; blue noise <= 1.8), largest off-surface score 0.75 of the threshold (Gaussian noise
-//  0.2). Recall: sphere 8k + 1 / 5 / 10% outliers 75/80, 355/400, 693/800; one far outlier 1/1;
-//  50k + 1% sphere 486/500, Möbius 493/500, disk 212/500 (its outliers lie in the disk's plane).
-//  Missed ones are mostly within a spacing of the surface, the rest clumps 3-7 spacings off it.
+//  and test_robustness's density 1000:1, noise 0.25 / 0.5, 90°, 30°, 10° and 5° creases, crossing
+//  sheets, thin plate, two sheets 1-3 spacings apart, 1e7 offset and flat square; bunny00, kitten,
+//  fandisk, armadillo, hippo1, blobby, hand 0 (camel 179, elephant 11, cow 10 - 8 isolated - of
+//  those meshes' vertices, as many before the vote: their triangle sizes jump by more than 3x).
+//  Largest isolation ratio on the fixtures 2.94 (uniform disk, boundary; blue noise <= 1.8).
+//  Recall (before the vote -> with it; 23:25): sphere 8k + 1 / 5 / 10% outliers 75 -> 77 of 80,
+//  355 -> 374 of 400, 693 -> 754 of 800, every one kept within 0.82 spacings of the sphere (before:
+//  up to 7.1); 50k + 1%: sphere 486 -> 492 of 500 (kept ones within 0.77 spacings), Möbius 492 of
+//  500 (3 kept 3.6-5.5 spacings past the strip's boundary, in its plane), disk 130 of 500 (the
+//  disk's bounding box is flat: its outliers lie in its plane, and those outside the disk form a
+//  sparse planar sample joining it, a density step). What is left is noise-like (< 1 spacing) or
+//  planar.
 #include "lfsrecon/clean/clean_points.hpp"
 
 #include <Eigen/Eigenvalues>
@@ -122,7 +140,12 @@ inline double kth_dist2(const KnnResult& knn, std::size_t i) {
   return 0.0;
 }
 
-constexpr std::size_t kMaxRow = 128;  // rows longer than this (k > 128) use their first 128 entries
+constexpr std::size_t kMaxRow = 128;
+// The vote is put only to points whose neighbours' centroid lies farther than this x r from them:
+// one a few spacings off a surface has its row to one side (recall on the fixtures is the same as
+// with 0.25), a boundary point ~0.42 r; the interior points of an area-uniform (Poisson) sample pass
+// the 0.25 r of the own-plane test by the thousand and made the vote 6x the cost of the rest.
+constexpr double kVoteOffset = 0.5;  // rows longer than this (k > 128) use their first 128 entries
 
 struct Plane {
   Eigen::Vector3d centre, normal;
@@ -308,9 +331,9 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
     m.swap(m2);
   }
   std::vector<double>().swap(m2);
-  // Distance e of p to its neighbours' trimmed PCA plane and that plane's RMS thickness, both in
-  // coordinates relative to p (offsets of 1e7 would cancel digits). False when the row is too short.
-  auto plane_test = [&](std::size_t i, double& e, double& thickness) {
+  // The trimmed PCA plane of p's neighbours (p itself left out), in coordinates relative to p
+  // (offsets of 1e7 would cancel digits). False when the row is too short.
+  auto fit_at = [&](std::size_t i, Plane& pl) {
     const Eigen::Vector3d p = points.point(i);
     std::array<Eigen::Vector3d, kMaxRow> q;
     std::size_t cnt = 0;
@@ -321,7 +344,7 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
     if (cnt < 3) return false;
     std::array<bool, kMaxRow> use;
     use.fill(true);
-    Plane pl = fit_plane(q, use, cnt);
+    pl = fit_plane(q, use, cnt);
     // Trimmed refit: while the farthest neighbour lies beyond 3 RMS of the plane, it is taken
     // for another outlier (they tilt and thicken the plane) and dropped, at most a quarter of
     // the row - so that at a crease or a crossing the minority sheet cannot be trimmed away.
@@ -339,10 +362,18 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
       use[wa] = false;
       pl = fit_plane(q, use, cnt);
     }
-    e = std::abs(pl.normal.dot(pl.centre));  // p is the origin here
+    return true;
+  };
+  // Distance e of p to that plane (p is the origin there) and the plane's RMS thickness.
+  auto plane_test = [&](std::size_t i, double& e, double& thickness) {
+    Plane pl;
+    if (!fit_at(i, pl)) return false;
+    e = std::abs(pl.normal.dot(pl.centre));
     thickness = pl.thickness;
     return true;
   };
+  // voted[i]: p's own plane was fitted and did not flag it; the neighbours' planes vote below.
+  std::vector<std::uint8_t> voted(n, 0);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const tbb::blocked_range<std::size_t>& b) {
     std::array<double, kMaxRow> nr;
     for (std::size_t i = b.begin(); i != b.end(); ++i) {
@@ -364,19 +395,52 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
           kind[i] = OutlierKind::isolated;
           continue;
         }
-      } else {
-        // e = |n . c| <= |c|: where the neighbours' centroid is within the r term of p (the
-        // interior of any surface), no plane can flag p and the eigen solve is skipped.
-        Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-        std::size_t cnt = 0;
-        for (index_t j : knn.neighbours(i))
-          if (j != invalid_index && cnt < kMaxRow) centroid += points.point(j) - points.point(i), ++cnt;
-        if (cnt < 3 || (centroid / static_cast<double>(cnt)).norm() <= options.residual_spacing * r[i]) continue;
+      }
+      // e = |n . c| <= |c|: where the neighbours' centroid is within the r term of p (the
+      // interior of any surface), no plane can flag p and the eigen solve is skipped.
+      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+      std::size_t cnt = 0;
+      for (index_t j : knn.neighbours(i))
+        if (j != invalid_index && cnt < kMaxRow) centroid += points.point(j) - points.point(i), ++cnt;
+      const double offset = cnt < 3 ? 0.0 : (centroid / static_cast<double>(cnt)).norm();
+      if (!(r[i] > options.isolation_ratio * m[i])) {
+        if (cnt < 3 || offset <= options.residual_spacing * r[i]) continue;
         if (!plane_test(i, e, thickness)) continue;
       }
-      if (e > options.residual_sigmas * thickness + options.residual_spacing * r[i]) kind[i] = OutlierKind::off_surface;
+      if (e > options.residual_sigmas * thickness + options.residual_spacing * r[i])
+        kind[i] = OutlierKind::off_surface;
+      else
+        voted[i] = offset > kVoteOffset * r[i];
     }
   });
+  if (options.vote_fraction >= 1) return kind;
+  // Neighbours' votes. A point a few spacings above a surface sees, as its k nearest, a small
+  // patch of the surface right below it plus whatever outliers are near: one or two of those
+  // outweigh the patch in its covariance, and its own plane turns to contain the normal (e ~ 0).
+  // The surface points among its neighbours do not see it (it is beyond their k-th neighbour), so
+  // their own planes are the surface's, and it lies far off them. Hence: off the planes of more
+  // than vote_fraction of its unflagged neighbours (same bound as above, with their thickness and
+  // r) is off-surface. At a boundary, crease or crossing the point lies on its own side's planes,
+  // which hold the majority of its row; a near-crease plane is thick and contains it anyway.
+  std::vector<std::uint8_t> by_vote(n, 0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const tbb::blocked_range<std::size_t>& b) {
+    for (std::size_t i = b.begin(); i != b.end(); ++i) {
+      if (!voted[i]) continue;
+      const Eigen::Vector3d p = points.point(i);
+      std::size_t votes = 0, off = 0;
+      for (index_t j : knn.neighbours(i)) {
+        if (j == invalid_index || kind[j] != OutlierKind::none) continue;
+        Plane pl;
+        if (!fit_at(j, pl)) continue;
+        ++votes;
+        const double e = std::abs(pl.normal.dot(p - points.point(j) - pl.centre));
+        off += e > options.residual_sigmas * pl.thickness + options.residual_spacing * std::max(r[i], r[j]);
+      }
+      by_vote[i] = votes >= 3 && static_cast<double>(off) > options.vote_fraction * static_cast<double>(votes);
+    }
+  });
+  for (std::size_t i = 0; i < n; ++i)
+    if (by_vote[i]) kind[i] = OutlierKind::off_surface;
   return kind;
 }
 

@@ -306,7 +306,7 @@ NeighbourhoodGraph neighbourhood_graph(const PointView& points, std::span<const 
     throw Error(ErrorCode::resource, "neighbourhood_graph: more points than index_t can address");
   }
   if (knn != nullptr && knn->k == 0) knn = nullptr;
-  if (knn != nullptr && (knn->size() != n || knn->dist2.size() != knn->indices.size())) {
+  if (knn != nullptr && (knn->size() != n || (!knn->dist2.empty() && knn->dist2.size() != knn->indices.size()))) {
     throw Error(ErrorCode::invalid_argument, "neighbourhood_graph: knn has " + std::to_string(knn->size()) +
                                                  " rows for " + std::to_string(n) + " points");
   }
@@ -354,7 +354,17 @@ NeighbourhoodGraph neighbourhood_graph(const PointView& points, std::span<const 
     advise_huge_pages(reach2.data(), n * sizeof(double));
     reach2.resize(n);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i != r.end(); ++i) reach2[i] = knn->dist2[i * k + k - 1];
+      if (!knn->dist2.empty()) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) reach2[i] = knn->dist2[i * k + k - 1];
+      } else {
+        // Rows without distances: the reach from the points, by the kNN contract's formula.
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+          const index_t last = knn->indices[i * k + k - 1];
+          reach2[i] = last == invalid_index ? std::numeric_limits<double>::infinity()
+                      : last < n            ? dist2(sites[i], sites[last])
+                                            : std::numeric_limits<double>::quiet_NaN();
+        }
+      }
     });
   }
   const std::size_t bad_point = first_bad(n, 8192, [&](std::size_t i) {

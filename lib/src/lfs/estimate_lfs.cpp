@@ -1,7 +1,8 @@
 // estimate_lfs: φ(s) ≈ ε·lfs(s) by Scheffer & Vahrenhold's Algorithm 2 with the boundary guard H_s
 // (contract in lfsrecon/lfs/estimate_lfs.hpp; design in pipeline.md §2.1).
 // Complexity: O(n k); per point a PCA (closed-form 3x3 eigen solve), k projections, ~10 exact clips.
-// Thread safety: reentrant; one parallel_for over point blocks, per-block scratch on the stack,
+// Thread safety: reentrant; one parallel_reduce over point blocks (per-block scratch; the diagnostic
+// counts are exact integer sums, so their join order does not matter),
 // every point written independently, so the output is bit-identical for any thread count.
 //
 // Design of H_s (the paper leaves its construction open; pipeline.md proposed one line through s
@@ -31,8 +32,11 @@
 // The boundary flag: failing Lemma 5 marks samples up to about two spacings from the boundary
 // (the empty region beyond the sample front is seen from that far), far wider than "near the
 // boundary". A sample is therefore flagged when its cell is unbounded, or when it fails Lemma 5 and
-// the nearest failing chord (its distance to the sample front) is within boundary_band times the
-// local spacing (mean nearest-neighbour distance of s and its neighbours).
+// the estimated distance to the sample front is within boundary_band times the local spacing (mean
+// nearest-neighbour distance of s and its neighbours). The default estimate averages the distance to
+// the nearest failing chord with the support distance across it (blended_front): against the sample
+// truth (distance to ∂Γ < spacing) it met precision and recall >= 0.95 on 19 of 20 shape/seed pairs
+// (chord alone, band 0.8: 9 of 20); the rest is the random empty band beyond the sample front.
 #include "lfsrecon/lfs/estimate_lfs.hpp"
 
 #include <Eigen/Dense>
@@ -43,7 +47,8 @@
 #include <string>
 
 #include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
+#include <tbb/parallel_reduce.h>
 
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
@@ -78,6 +83,7 @@ struct Params {
   std::size_t min_test;
   bool early_exit;
   double band;
+  FrontEstimate front_mode;
   int sector_reach[kSectors];  // largest d with extent(sectors i..i+d) < threshold (fast test)
 };
 
@@ -103,6 +109,34 @@ struct PointResult {
   std::uint8_t processed;
   double front;
 };
+
+void count(const PointResult& r, LfsDiagnostics& dg) noexcept {
+  dg.ok += r.status == CellStatus::ok;
+  dg.cut_by_hs += r.status == CellStatus::cut_by_hs;
+  dg.degenerate += r.status == CellStatus::degenerate;
+  dg.boundary += r.boundary;
+  dg.failed_lemma5 += (r.bits & kFailedLemma5) != 0;
+  dg.unbounded += (r.bits & kUnbounded) != 0;
+  dg.unbounded_after_hs += (r.bits & kUnboundedAfterHs) != 0;
+  dg.uncertified += (r.bits & kUncertified) != 0 && r.status != CellStatus::degenerate;
+  dg.pca_fallback += (r.bits & kPcaFallback) != 0;
+  dg.invalid_clips += (r.bits & kInvalidClip) != 0;
+  dg.neighbours_processed += r.processed;
+}
+
+void merge(const LfsDiagnostics& from, LfsDiagnostics& into) noexcept {
+  into.ok += from.ok;
+  into.cut_by_hs += from.cut_by_hs;
+  into.degenerate += from.degenerate;
+  into.boundary += from.boundary;
+  into.failed_lemma5 += from.failed_lemma5;
+  into.unbounded += from.unbounded;
+  into.unbounded_after_hs += from.unbounded_after_hs;
+  into.uncertified += from.uncertified;
+  into.pca_fallback += from.pca_fallback;
+  into.invalid_clips += from.invalid_clips;
+  into.neighbours_processed += from.neighbours_processed;
+}
 
 class PointWorker {
  public:
@@ -261,7 +295,15 @@ class PointWorker {
     // reflex, i.e. s itself is on the front).
     double front = failed ? (gaps > 0 ? std::numeric_limits<double>::infinity() : 0.0)
                           : std::numeric_limits<double>::infinity();
-    for (int t = 0; t < gaps; ++t) front = std::min(front, chord_distance(t));
+    int nearest = -1;
+    for (int t = 0; t < gaps; ++t) {
+      const double cd = chord_distance(t);
+      if (cd < front) {
+        front = cd;
+        nearest = t;
+      }
+    }
+    if (p_.front_mode == FrontEstimate::chord_and_support && nearest >= 0 && front > 0) front = blended_front(nearest, front);
     r.front = front;
     r.boundary = static_cast<std::uint8_t>(unbounded || (failed && front <= p_.band * local_spacing(i)));
 
@@ -321,6 +363,21 @@ class PointWorker {
     const double l2 = (a.ax * a.ax + a.ay * a.ay) * (b.ax * b.ax + b.ay * b.ay);
     if (c >= 0) return dot < 0 || dot * dot < c * c * l2;
     return dot < 0 && dot * dot > c * c * l2;
+  }
+
+  // Mean of the chord distance and the support distance: how far s lies behind the outermost
+  // neighbour in the direction away from s across the nearest failing chord. The true boundary lies
+  // beyond the sample front by a random margin (up to about a Poisson radius); the support line
+  // rests on the outermost of several front samples, so its margin is smaller and less variable
+  // than that of the two chord samples, but it overshoots when the front is curved or ragged.
+  // Averaging the two measured best against the sample truth (lfs4 analysis in the report).
+  double blended_front(int t, double chord) const noexcept {
+    const int g = gap_from_[t], h = gap_to_[t];
+    const double ax = planes_[h].ay - planes_[g].ay, ay = planes_[g].ax - planes_[h].ax;
+    const double len = std::hypot(ax, ay);
+    double support = chord;
+    for (int j = 0; j < m_; ++j) support = std::max(support, (ax * planes_[j].ax + ay * planes_[j].ay) / len);
+    return 0.5 * (chord + support);
   }
 
   double chord_distance(int t) const noexcept {
@@ -457,6 +514,7 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
   p.min_test = options.min_test_neighbours;
   p.early_exit = options.early_exit;
   p.band = options.boundary_band;
+  p.front_mode = options.front_estimate;
   for (int i = 0; i < kSectors; ++i) {
     // Extent of sectors i..i+d = angle(end of i+d) - angle(start of i); 1e-6° covers the rounding
     // of the pseudo-angle at sector borders.
@@ -467,44 +525,43 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
   }
 
   LfsResult res;
-  res.phi.resize(n);
-  res.normals.resize(3 * n);
-  res.is_boundary.resize(n);
-  res.status.resize(n);
-  res.front_distance.resize(n);
-  std::vector<std::uint8_t> bits(n), processed(n);
+  // ~32 output bytes per point: value-initialising them also takes the first-touch page faults,
+  // which cost more than the fill itself, so two tasks share it instead of one serial thread.
+  tbb::parallel_invoke(
+      [&] {
+        res.normals.resize(3 * n);
+        res.is_boundary.resize(n);
+        res.status.resize(n);
+      },
+      [&] {
+        res.phi.resize(n);
+        res.front_distance.resize(n);
+      });
 
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, std::max<std::size_t>(options.grain, 1)),
-                    [&](const tbb::blocked_range<std::size_t>& range) {
-                      PointWorker worker(points, knn, p);  // ~20 KB scratch, once per block
-                      for (std::size_t i = range.begin(); i != range.end(); ++i) {
-                        if (i + 3 < range.end()) worker.prefetch(i + 3);
-                        const PointResult r = worker.run(i);
-                        res.phi[i] = r.phi;
-                        for (int d = 0; d < 3; ++d) res.normals[3 * i + d] = r.normal[d];
-                        res.is_boundary[i] = r.boundary;
-                        res.status[i] = r.status;
-                        res.front_distance[i] = r.front;
-                        bits[i] = r.bits;
-                        processed[i] = r.processed;
-                      }
-                    });
-
-  LfsDiagnostics& dg = res.diagnostics;
+  // Diagnostics are integer counts, reduced per block: sums are exact, so any split and join order
+  // gives the same totals.
+  LfsDiagnostics dg = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, std::max<std::size_t>(options.grain, 1)), LfsDiagnostics{},
+      [&](const tbb::blocked_range<std::size_t>& range, LfsDiagnostics c) {
+        PointWorker worker(points, knn, p);  // ~20 KB scratch, once per block
+        for (std::size_t i = range.begin(); i != range.end(); ++i) {
+          if (i + 3 < range.end()) worker.prefetch(i + 3);
+          const PointResult r = worker.run(i);
+          res.phi[i] = r.phi;
+          for (int d = 0; d < 3; ++d) res.normals[3 * i + d] = r.normal[d];
+          res.is_boundary[i] = r.boundary;
+          res.status[i] = r.status;
+          res.front_distance[i] = r.front;
+          count(r, c);
+        }
+        return c;
+      },
+      [](LfsDiagnostics a, const LfsDiagnostics& b) {
+        merge(b, a);
+        return a;
+      });
   dg.points = n;
-  for (std::size_t i = 0; i < n; ++i) {
-    dg.ok += res.status[i] == CellStatus::ok;
-    dg.cut_by_hs += res.status[i] == CellStatus::cut_by_hs;
-    dg.degenerate += res.status[i] == CellStatus::degenerate;
-    dg.boundary += res.is_boundary[i];
-    dg.failed_lemma5 += (bits[i] & kFailedLemma5) != 0;
-    dg.unbounded += (bits[i] & kUnbounded) != 0;
-    dg.unbounded_after_hs += (bits[i] & kUnboundedAfterHs) != 0;
-    dg.uncertified += (bits[i] & kUncertified) != 0 && res.status[i] != CellStatus::degenerate;
-    dg.pca_fallback += (bits[i] & kPcaFallback) != 0;
-    dg.invalid_clips += (bits[i] & kInvalidClip) != 0;
-    dg.neighbours_processed += processed[i];
-  }
+  res.diagnostics = dg;
   return res;
 }
 

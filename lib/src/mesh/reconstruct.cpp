@@ -63,6 +63,12 @@ class StageRunner {
   double done_ = 0;
 };
 
+// Frees a vector's storage now (clear() keeps the capacity).
+template <typename T>
+void release(std::vector<T>& v) {
+  std::vector<T>().swap(v);
+}
+
 }  // namespace
 
 Reconstruction reconstruct(const PointView& input, const ReconstructOptions& options) {
@@ -71,36 +77,51 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   if (n_in > std::numeric_limits<index_t>::max() - 1)
     throw Error(ErrorCode::resource, "reconstruct: more points than 32-bit indices address");
   out.diagnostics.points = n_in;
-  out.mesh.vertices.resize(3 * n_in);
-  for (std::size_t i = 0; i < n_in; ++i)
-    for (int d = 0; d < 3; ++d) out.mesh.vertices[3 * i + static_cast<std::size_t>(d)] = input.coord(i, d);
-
-  // Compact the finite points: `kept[j]` is the input index of working point j.
+  // Memory: every per-point array lives only from the stage that makes it to the last stage that
+  // reads it (the kNN table, 12 bytes per neighbour, ends with the graph); the output arrays are
+  // allocated at the end, when the stages' arrays are gone; index maps back to the input exist
+  // only when points were removed. Measured peaks: reconstruct.hpp.
+  auto finite = [&](std::size_t i) {
+    return std::isfinite(input.coord(i, 0)) && std::isfinite(input.coord(i, 1)) && std::isfinite(input.coord(i, 2));
+  };
+  std::size_t n_finite = 0;
+  for (std::size_t i = 0; i < n_in; ++i) n_finite += finite(i) ? 1 : 0;
+  // Compact the finite points: `kept[j]` is the input index of working point j (empty: identity).
   std::vector<index_t> kept;
-  kept.reserve(n_in);
-  for (std::size_t i = 0; i < n_in; ++i) {
-    const double* p = &out.mesh.vertices[3 * i];
-    if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))
-      kept.push_back(static_cast<index_t>(i));
-    else
-      out.excluded.push_back(static_cast<index_t>(i));
-  }
-  out.diagnostics.non_finite = out.excluded.size();
   std::vector<double> compact;
   PointView points = input;
-  if (kept.size() != n_in) {
+  if (n_finite != n_in) {
+    kept.reserve(n_finite);
+    out.excluded.reserve(n_in - n_finite);
+    for (std::size_t i = 0; i < n_in; ++i) {
+      if (finite(i))
+        kept.push_back(static_cast<index_t>(i));
+      else
+        out.excluded.push_back(static_cast<index_t>(i));
+    }
     compact.resize(3 * kept.size());
     for (std::size_t j = 0; j < kept.size(); ++j)
-      for (std::size_t d = 0; d < 3; ++d) compact[3 * j + d] = out.mesh.vertices[3 * kept[j] + d];
+      for (int d = 0; d < 3; ++d) compact[3 * j + static_cast<std::size_t>(d)] = input.coord(kept[j], d);
     points = PointView(compact.data(), kept.size());
   }
+  out.diagnostics.non_finite = out.excluded.size();
   const std::size_t n = points.size();
 
-  out.phi.assign(n_in, std::numeric_limits<double>::quiet_NaN());
-  out.normals.assign(3 * n_in, 0.0f);
-  out.is_boundary.assign(n_in, 0);
+  // The outputs over the input points: vertices = the input, φ NaN, normals and flags 0 where a
+  // point takes no part; filled once nothing else is alive.
+  auto fill_vertices = [&] {
+    out.mesh.vertices.resize(3 * n_in);
+    for (std::size_t i = 0; i < n_in; ++i)
+      for (int d = 0; d < 3; ++d) out.mesh.vertices[3 * i + static_cast<std::size_t>(d)] = input.coord(i, d);
+  };
   StageRunner runner(options.progress, out.stages);
   auto give_up = [&] {  // too few points for any surface: every input point excluded
+    release(kept);
+    release(compact);
+    fill_vertices();
+    out.phi.assign(n_in, std::numeric_limits<double>::quiet_NaN());
+    out.normals.assign(3 * n_in, 0.0f);
+    out.is_boundary.assign(n_in, 0);
     out.excluded.resize(n_in);
     for (std::size_t i = 0; i < n_in; ++i) out.excluded[i] = static_cast<index_t>(i);
     out.diagnostics.unused = n_in;
@@ -123,26 +144,50 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   out.diagnostics.duplicates = clean.duplicates;
   out.diagnostics.outliers = clean.outliers;
   out.diagnostics.clean = clean.diagnostics;
-  // work[j]: input index of working point j.
-  std::vector<index_t> work(clean.kept.size());
-  for (std::size_t j = 0; j < work.size(); ++j) work[j] = kept[clean.kept[j]];
+  auto input_of_kept = [&](std::size_t j) { return kept.empty() ? static_cast<index_t>(j) : kept[j]; };
   for (std::size_t j = 0; j < clean.role.size(); ++j)
-    if (clean.role[j] != PointRole::kept) out.excluded.push_back(kept[j]);
-  points = clean.kept_points(points);
-  std::vector<index_t>().swap(kept);
-  if (points.size() < 3) return give_up();
-  const KnnResult& knn = clean.knn;
+    if (clean.role[j] != PointRole::kept) out.excluded.push_back(input_of_kept(j));
+  // work[j]: input index of working point j (empty: identity, the common case).
+  std::vector<index_t> work;
+  if (clean.kept.size() != n_in) {
+    work.resize(clean.kept.size());
+    for (std::size_t j = 0; j < work.size(); ++j) work[j] = input_of_kept(clean.kept[j]);
+  }
+  auto input_of = [&](std::size_t j) { return work.empty() ? static_cast<index_t>(j) : work[j]; };
+  release(kept);
+  release(clean.role);
+  const std::size_t nw = clean.kept.size();
+  release(clean.kept);
+  // The working points: the input, `compact`, or the cleaning's copy (its size is nw either way).
+  const std::vector<double> clean_xyz = std::move(clean.xyz);
+  if (nw != points.size()) {
+    points = PointView(clean_xyz.data(), nw);
+    release(compact);
+  }
+  if (nw < 3) return give_up();
+  KnnResult knn = std::move(clean.knn);
   LfsResult lfs = runner.run(1, [&] { return estimate_lfs(points, knn, options.lfs); });
   out.diagnostics.lfs = lfs.diagnostics;
+  release(lfs.front_distance);
+  // The graph takes the rows only (the reach of a row is recomputed from the points, same bits).
+  release(knn.dist2);
   // Degenerate points have NaN φ; the graph wants φ >= 0 everywhere and gives φ = 0 no edges of its
   // own (it may still be reached by a neighbour's ball, which is what makes sparse points usable).
-  std::vector<double> graph_phi(lfs.phi);
-  for (double& p : graph_phi)
-    if (!std::isfinite(p)) p = 0.0;
-  NeighbourhoodGraph graph = runner.run(2, [&] { return neighbourhood_graph(points, graph_phi, &knn, options.graph); });
+  std::vector<double> graph_phi;
+  if (std::any_of(lfs.phi.begin(), lfs.phi.end(), [](double p) { return !std::isfinite(p); })) {
+    graph_phi = lfs.phi;
+    for (double& p : graph_phi)
+      if (!std::isfinite(p)) p = 0.0;
+  }
+  NeighbourhoodGraph graph = runner.run(2, [&] {
+    return neighbourhood_graph(points, graph_phi.empty() ? std::span<const double>(lfs.phi) : std::span<const double>(graph_phi),
+                               &knn, options.graph);
+  });
   out.diagnostics.graph = graph.diagnostics;
+  knn = KnnResult{};
+  release(graph_phi);
 
-  const std::vector<std::uint64_t> priorities = coordinate_priorities(points, options.seed);
+  std::vector<std::uint64_t> priorities = coordinate_priorities(points, options.seed);
   HopStableOptions hop_options;
   hop_options.seed = options.seed;
   hop_options.priorities = priorities;
@@ -151,6 +196,7 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   // Steps 3-6; repeated with one hop less while the faces stage reports the sites too sparse for
   // the surface somewhere: open loops without boundary evidence, or sites no umbrella took (the
   // bunny's ears and the kitten's handle at 3 hops; never on the fixtures, where both are 0).
+  // A repeat frees the previous round's results before it builds new ones.
   SubsampleResult subsample;
   GraphVoronoi voronoi;
   SiteAdjacency adjacency;
@@ -158,6 +204,10 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   for (unsigned hops = options.hops;; --hops) {
     hop_options.hops = hops;
     out.diagnostics.hops_used = hops;
+    subsample = SubsampleResult{};
+    voronoi = GraphVoronoi{};
+    adjacency = SiteAdjacency{};
+    site_mesh = SiteMesh{};
     subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });
     voronoi = runner.run(4, [&] { return graph_voronoi(graph.graph, subsample.sites, points, voronoi_options); });
     adjacency = runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
@@ -171,34 +221,68 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   out.diagnostics.adjacency = adjacency.diagnostics;
   out.diagnostics.faces = site_mesh.diagnostics;
   out.diagnostics.site_triangles = site_mesh.triangles.size();
+  // Reinsertion reads the graph, the Voronoi regions, the site mesh, normals and flags only.
+  subsample = SubsampleResult{};
+  adjacency = SiteAdjacency{};
+  hop_options.priorities = {};
+  voronoi_options.priorities = {};
+  release(priorities);
 
   ReconstructedMesh mesh =
       runner.run(7, [&] { return reinsert_points(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert, lfs.normals, lfs.is_boundary); });
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
+  graph = NeighbourhoodGraph{};
+  voronoi = GraphVoronoi{};
+  site_mesh = SiteMesh{};
+  release(mesh.mesh.vertices);  // ours are the input's own coordinates, filled below
 
   // Map working indices back to input indices.
-  out.mesh.triangles.resize(mesh.mesh.triangles.size());
-  for (std::size_t t = 0; t < mesh.mesh.triangles.size(); ++t) out.mesh.triangles[t] = work[mesh.mesh.triangles[t]];
+  if (work.empty()) {
+    out.mesh.triangles = std::move(mesh.mesh.triangles);
+  } else {
+    out.mesh.triangles.resize(mesh.mesh.triangles.size());
+    for (std::size_t t = 0; t < mesh.mesh.triangles.size(); ++t) out.mesh.triangles[t] = work[mesh.mesh.triangles[t]];
+    release(mesh.mesh.triangles);
+  }
   out.boundary_loops = std::move(mesh.boundary_loops);
-  for (auto& loop : out.boundary_loops)
-    for (index_t& v : loop) v = work[v];
-  const std::size_t nw = work.size();
-  std::vector<std::uint8_t> used(nw, 0);
-  for (index_t v : mesh.mesh.triangles) used[v] = 1;
+  if (!work.empty())
+    for (auto& loop : out.boundary_loops)
+      for (index_t& v : loop) v = work[v];
+  std::vector<std::uint8_t> used(n_in, 0);
+  for (index_t v : out.mesh.triangles) used[v] = 1;
+  if (work.empty()) {
+    out.phi = std::move(lfs.phi);
+    out.normals = std::move(lfs.normals);
+    out.is_boundary = std::move(lfs.is_boundary);
+  } else {
+    out.phi.assign(n_in, std::numeric_limits<double>::quiet_NaN());
+    out.normals.assign(3 * n_in, 0.0f);
+    out.is_boundary.assign(n_in, 0);
+    for (std::size_t j = 0; j < nw; ++j) {
+      const index_t i = work[j];
+      out.phi[i] = lfs.phi[j];
+      for (std::size_t d = 0; d < 3; ++d) out.normals[3 * i + d] = lfs.normals[3 * j + d];
+      out.is_boundary[i] = lfs.is_boundary[j];
+    }
+    release(lfs.phi);
+    release(lfs.normals);
+    release(lfs.is_boundary);
+  }
   std::size_t used_count = 0;
   for (std::size_t j = 0; j < nw; ++j) {
-    const index_t i = work[j];
-    out.phi[i] = lfs.phi[j];
-    for (std::size_t d = 0; d < 3; ++d) out.normals[3 * i + d] = lfs.normals[3 * j + d];
-    out.is_boundary[i] = lfs.is_boundary[j];
+    const index_t i = input_of(j);
     if (lfs.status[j] == CellStatus::degenerate) {
       ++out.diagnostics.degenerate;
-      if (!used[j]) out.excluded.push_back(i);
+      if (!used[i]) out.excluded.push_back(i);
     }
-    used_count += used[j];
   }
+  for (std::size_t i = 0; i < n_in; ++i) used_count += used[i];
   out.diagnostics.unused = n_in - used_count;
+  release(used);
+  release(lfs.status);
+  release(work);
+  fill_vertices();
   std::sort(out.excluded.begin(), out.excluded.end());
   runner.report("done", 1.0);
   return out;

@@ -15,30 +15,76 @@
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/subsample/hop_stable_subsample.hpp"
 #include "../core/memory_layout.hpp"
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
 
 namespace lfsrecon {
 namespace {
 
 using Vec3 = Eigen::Vector3d;
-constexpr double kFlipTol = 1e-10;
-constexpr std::size_t kSearchTriangles = 96;  // fallback search: triangles around the walk's start  // cot-sum slack: co-circular quads must not flip back and forth
+constexpr double kFlipTol = 1e-10;            // cot-sum slack: co-circular quads must not flip back and forth
+constexpr std::size_t kSearchTriangles = 96;  // fallback search: triangles around the walk's start
 
 // Triangle mesh with edge adjacency (adj[t][k] = triangle across edge (T[t][k], T[t][k+1])) and one
 // incident triangle per vertex. Orientation-free navigation (finds edges by vertex sets), so a
 // non-orientable mesh is handled; flips refuse seam edges.
-class FlipMesh {
- public:
-  FlipMesh(std::vector<Vec3>&& pos, const ReinsertOptions& opt) : P(std::move(pos)), opt_(opt) {
-    vt.assign(P.size(), invalid_index);
-  }
-
+// The mesh itself; FlipMesh objects operate on it. Several FlipMesh workers share one during the
+// region-parallel phase, each confined to its own region's triangles (see RegionGuard).
+struct MeshArrays {
+  explicit MeshArrays(std::vector<Vec3>&& pos) : P(std::move(pos)), vt(P.size(), invalid_index) {}
   std::vector<Vec3> P;
   std::vector<Triangle> T;
   std::vector<std::array<index_t, 3>> A;
   std::vector<index_t> vt;
+  std::span<const float> N;  // PCA normals (3 per point, unoriented) or empty
+};
+
+// Confinement of a worker to one region of the region-parallel phase. Blocks own vertices (by
+// their site) and triangles (site triangles whose three vertices are the block's; the block's
+// slot range for new ones). A confined worker reads only its own triangles and, around its own
+// vertices, the shared triangles between blocks (their T never changes in the parallel phase, and
+// an edge slot with an own vertex is adjacent only to own or shared triangles, so only this block
+// writes it); it writes only its own triangles, those slots, and vt of its own vertices. Any
+// operation that would need more is refused before it changes anything, and the point is
+// deferred to the sequential phase. So the blocks never race and each block's result depends on
+// its own points only: the same for any thread count.
+struct RegionGuard {
+  std::span<const std::uint16_t> tri_block, vert_block;
+  std::uint16_t block = 0;
+  index_t next_slot = 0, end_slot = 0;
+};
+
+class FlipMesh {
+ public:
+  FlipMesh(MeshArrays& m, const ReinsertOptions& opt) : P(m.P), T(m.T), A(m.A), vt(m.vt), N(m.N), opt_(opt) {}
+
+  const std::vector<Vec3>& P;
+  std::vector<Triangle>& T;
+  std::vector<std::array<index_t, 3>>& A;
+  std::vector<index_t>& vt;
+  std::span<const float>& N;
   ReinsertDiagnostics d;
   std::size_t flip_cap = 0;
+  std::size_t flip_base = 0;  // d.flips when the current block started (the cap is per block)
+  RegionGuard region;
+
+  bool guarded() const { return !region.tri_block.empty(); }
+  bool own(index_t t) const { return !guarded() || region.tri_block[t] == region.block; }
+  bool own_vertex(index_t v) const { return !guarded() || region.vert_block[v] == region.block; }
+  // First of m new triangle slots (contents to be set by the caller).
+  index_t new_triangles(index_t m) {
+    if (guarded()) {
+      const index_t s = region.next_slot;
+      region.next_slot += m;
+      return s;
+    }
+    const index_t s = static_cast<index_t>(T.size());
+    T.resize(T.size() + m);
+    A.resize(A.size() + m);
+    return s;
+  }
 
   void build(const std::vector<Triangle>& tris) {
     T = tris;
@@ -148,7 +194,6 @@ class FlipMesh {
   }
 
   bool allow_fallback = false;  // last retry round: attach even where the mesh folds already
-  std::span<const float> N;  // PCA normals (3 per point, unoriented) or empty
   Vec3 pca(index_t v) const { return Vec3(N[3 * v], N[3 * v + 1], N[3 * v + 2]); }
   bool has_pca() const { return N.size() == 3 * P.size(); }
 
@@ -190,6 +235,10 @@ class FlipMesh {
   bool try_flip(index_t t, int k, index_t& u_out) {
     const index_t u = A[t][k];
     if (u == invalid_index) return false;
+    if (!own(u)) {  // another block's edge: flipped after the round (see border_edges)
+      border_edges.emplace_back(t, k);
+      return false;
+    }
     const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
     int ku = slot_of_edge(u, x, y);
     if (ku < 0) return false;
@@ -205,7 +254,7 @@ class FlipMesh {
     const index_t w = T[u][(ku + 2) % 3];
     if (w == p) return false;
     if (!(cot(P[p], P[x], P[y]) + cot(P[w], P[y], P[x]) < -kFlipTol)) return false;
-    if (d.flips >= flip_cap) {
+    if (d.flips - flip_base >= flip_cap) {
       d.flip_cap_reached = true;
       return false;
     }
@@ -257,13 +306,43 @@ class FlipMesh {
     }
   }
 
+  // Interior edges (t, k) with A[t][k] > t (each once) for which keep(t, k) holds, in (t, k)
+  // order; keep() is evaluated in parallel over chunks of triangles and must only read.
+  template <class Keep>
+  std::vector<std::pair<index_t, int>> interior_edges_where(const Keep& keep) const {
+    constexpr std::size_t kChunk = 16384;
+    const std::size_t chunks = (T.size() + kChunk - 1) / kChunk;
+    std::vector<std::vector<std::pair<index_t, int>>> part(chunks);
+    tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
+      for (std::size_t t = c * kChunk; t < std::min(T.size(), (c + 1) * kChunk); ++t)
+        for (int k = 0; k < 3; ++k)
+          if (A[t][k] != invalid_index && A[t][k] > t && keep(static_cast<index_t>(t), k)) part[c].emplace_back(static_cast<index_t>(t), k);
+    });
+    std::vector<std::pair<index_t, int>> out;
+    for (const auto& v : part) out.insert(out.end(), v.begin(), v.end());
+    return out;
+  }
+
+  // Every interior edge in (t, k) order, flipped while not locally Delaunay. Only the edges that
+  // fail the Delaunay test (or lie on a seam, whose move try_flip makes first) are queued: an edge
+  // that passes can only start to fail through a flip of its quad, which queues it again, so the
+  // outcome is that of queueing all of them, at a fraction of the sequential cost.
   void global_pass() {
-    std::vector<std::pair<index_t, int>> queue;
-    queue.reserve(3 * T.size());
-    for (std::size_t t = 0; t < T.size(); ++t)
-      for (int k = 0; k < 3; ++k)
-        if (A[t][k] != invalid_index && A[t][k] > t) queue.emplace_back(static_cast<index_t>(t), k);
+    std::vector<std::pair<index_t, int>> queue = interior_edges_where([&](index_t t, int k) {
+      const index_t u = A[t][k];
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
+      const int ku = slot_of_edge(u, x, y);
+      if (ku < 0 || T[u][ku] == x) return true;
+      const index_t w = T[u][(ku + 2) % 3];
+      return w == p || cot(P[p], P[x], P[y]) + cot(P[w], P[y], P[x]) < -kFlipTol;
+    });
     std::reverse(queue.begin(), queue.end());  // pop_back takes the lowest triangle first
+    flip_queue(queue);
+  }
+
+  // Lawson flips from a queue of (triangle, slot) edges, popped from the back; each flip queues
+  // the quad's edges.
+  void flip_queue(std::vector<std::pair<index_t, int>>& queue) {
     while (!queue.empty()) {
       const auto [t, k] = queue.back();
       queue.pop_back();
@@ -293,11 +372,8 @@ class FlipMesh {
       return std::binary_search(row.begin(), row.end(), b);
     };
     auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
-    std::vector<std::pair<index_t, int>> queue;
-    for (std::size_t t = 0; t < T.size(); ++t)
-      for (int k = 0; k < 3; ++k)
-        if (A[t][k] != invalid_index && A[t][k] > t && !is_graph_edge(T[t][k], T[t][(k + 1) % 3]))
-          queue.emplace_back(static_cast<index_t>(t), k);
+    std::vector<std::pair<index_t, int>> queue =
+        interior_edges_where([&](index_t t, int k) { return !is_graph_edge(T[t][k], T[t][(k + 1) % 3]); });
     std::size_t flips = 0;
     for (std::size_t q = 0; q < queue.size(); ++q) {
       const auto [t, k] = queue[q];
@@ -513,13 +589,13 @@ class FlipMesh {
   void split_triangle(index_t t, index_t p, std::vector<index_t>& stack) {
     const index_t a = T[t][0], b = T[t][1], c = T[t][2];
     const index_t n0 = A[t][0], n1 = A[t][1], n2 = A[t][2];
-    const index_t t1 = static_cast<index_t>(T.size()), t2 = t1 + 1;
+    const index_t t1 = new_triangles(2), t2 = t1 + 1;
     T[t] = {a, b, p};
     A[t] = {n0, t1, t2};
-    T.push_back({b, c, p});
-    A.push_back({n1, t2, t});
-    T.push_back({c, a, p});
-    A.push_back({n2, t, t1});
+    T[t1] = {b, c, p};
+    A[t1] = {n1, t2, t};
+    T[t2] = {c, a, p};
+    A[t2] = {n2, t, t1};
     relink(n1, b, c, t, t1);
     relink(n2, c, a, t, t2);
     vt[a] = t;
@@ -535,11 +611,11 @@ class FlipMesh {
   index_t split_side(index_t t, int k, index_t p) {
     const index_t s0 = T[t][k], s1 = T[t][(k + 1) % 3], z = T[t][(k + 2) % 3];
     const index_t a_s1z = A[t][(k + 1) % 3], a_zs0 = A[t][(k + 2) % 3];
-    const index_t t1 = static_cast<index_t>(T.size());
+    const index_t t1 = new_triangles(1);
     T[t] = {s0, p, z};
     A[t] = {invalid_index, t1, a_zs0};
-    T.push_back({p, s1, z});
-    A.push_back({invalid_index, a_s1z, t});
+    T[t1] = {p, s1, z};
+    A[t1] = {invalid_index, a_s1z, t};
     relink(a_s1z, s1, z, t, t1);
     vt[s0] = t;
     vt[z] = t;
@@ -577,8 +653,12 @@ class FlipMesh {
   // edges to v's other boundary edge (t_end, k_end), summing the angles at v: the part of the
   // full turn 2π the mesh already covers around v. False if the fan does not end (v interior,
   // or the guard trips).
-  bool boundary_fan(index_t t, int k, index_t v, double& angle_sum, index_t& t_end, int& k_end) const {
+  bool boundary_fan(index_t t, int k, index_t v, double& angle_sum, index_t& t_end, int& k_end) {
     angle_sum = 0;
+    if (!own_vertex(v)) {  // another block's vertex: its fan may be changing
+      touched_foreign = true;
+      return false;
+    }
     index_t cur = t;
     index_t came = T[t][k] == v ? T[t][(k + 1) % 3] : T[t][k];
     for (std::size_t guard = 0; guard < 1024; ++guard) {
@@ -608,8 +688,10 @@ class FlipMesh {
   // candidates the one seen from p under the widest angle wins (the Delaunay-like choice; ties by
   // order). Afterwards a crack left at a or b (free angle below `kEarAngle`) is closed by an ear
   // triangle to the next boundary vertex, when that pair is a neighbourhood-graph edge.
-  bool attach(index_t t0, int k0, index_t p, std::vector<index_t>& stack, const CsrGraph& graph) {
+  enum class Attach { ok, refused, foreign };
+  Attach attach(index_t t0, int k0, index_t p, std::vector<index_t>& stack, const CsrGraph& graph) {
     constexpr double kTwoPi = 2 * std::numbers::pi, kMargin = 0.05;
+    touched_foreign = false;
     std::array<std::pair<index_t, int>, 5> cand{};
     std::size_t nc = 0;
     cand[nc++] = {t0, k0};
@@ -628,6 +710,8 @@ class FlipMesh {
         v = T[t][k] == v ? T[t][(k + 1) % 3] : T[t][k];
       }
     }
+    for (std::size_t i = 0; i < nc; ++i)
+      if (!own(cand[i].first)) return Attach::foreign;
     double best_score = -1;
     index_t bt = invalid_index;
     int bk = -1;
@@ -657,28 +741,29 @@ class FlipMesh {
       const double score = angle_at(P[p], P[a], P[b]);
       if (score > best_score) best_score = score, bt = t, bk = k;
     }
+    if (touched_foreign) return Attach::foreign;
     if (bt == invalid_index) {
-      if (!allow_fallback) return false;
+      if (!allow_fallback) return Attach::refused;
       // No candidate fits the free angles: the mesh folds here already (a coarse site mesh can),
       // and refusing would leave p out for good. Fall back to the edge the walk found.
       const auto [t, k] = cand[0];
       const index_t a = T[t][k], b = T[t][(k + 1) % 3];
       const Vec3 nt = normal(t), nn = (P[a] - P[b]).cross(P[p] - P[b]);
-      if (a == p || b == p || !(nn.norm() > 0) || nn.dot(nt) < opt_.attach_cos * nn.norm() * nt.norm()) return false;
+      if (a == p || b == p || !(nn.norm() > 0) || nn.dot(nt) < opt_.attach_cos * nn.norm() * nt.norm()) return Attach::refused;
       bt = t, bk = k;
       ++d.attach_fallbacks;
     }
     const index_t x = T[bt][bk], y = T[bt][(bk + 1) % 3];
-    const index_t n = static_cast<index_t>(T.size());
-    T.push_back({y, x, p});
-    A.push_back({bt, invalid_index, invalid_index});
+    const index_t n = new_triangles(1);
+    T[n] = {y, x, p};
+    A[n] = {bt, invalid_index, invalid_index};
     A[bt][bk] = n;
     vt[p] = n;
     stack.push_back(n);
     ++d.boundary_attachments;
     close_ear(n, 1, x, stack, graph);  // edge (x, p) of the new triangle, at x
     close_ear(n, 2, y, stack, graph);  // edge (p, y), at y
-    return true;
+    return Attach::ok;
   }
 
   // Boundary edge slot k of triangle t, vertex v one of its ends: if the free angle at v is below
@@ -690,13 +775,13 @@ class FlipMesh {
     double sum = 0;
     index_t te = invalid_index;
     int ke = -1;
-    if (!boundary_fan(t, k, v, sum, te, ke) || te == t) return;
+    if (!boundary_fan(t, k, v, sum, te, ke) || te == t || !own(te)) return;
     if (2 * std::numbers::pi - sum >= kEarAngle) return;
     const bool out_of_v = T[t][k] == v;  // edge (v -> q) in t
     const index_t q = out_of_v ? T[t][(k + 1) % 3] : T[t][k];
     const bool w_into_v = T[te][(ke + 1) % 3] == v;
     const index_t w = w_into_v ? T[te][ke] : T[te][(ke + 1) % 3];
-    if (out_of_v != w_into_v || w == q) return;  // seam, or a triangle hole of 3 edges (leave it)
+    if (out_of_v != w_into_v || w == q || !own_vertex(w)) return;  // seam, a triangle hole of 3 edges (leave it), another block
     const auto row = graph.neighbours_of(q);
     if (!std::binary_search(row.begin(), row.end(), w)) return;
     if (has_edge(q, w)) return;
@@ -712,10 +797,10 @@ class FlipMesh {
       const Vec3 n1 = normal(t), n2 = normal(te);
       if (ne.dot(n1) < 0.5 * ne.norm() * n1.norm() || ne.dot(n2) < 0.5 * ne.norm() * n2.norm()) return;
     }
-    const index_t n = static_cast<index_t>(T.size());
-    T.push_back(ear);
+    const index_t n = new_triangles(1);
+    T[n] = ear;
     // Slots: out_of_v: (q,v)=t, (v,w)=te, (w,q)=open; else (w,v)=te, (v,q)=t, (q,w)=open.
-    A.push_back(out_of_v ? std::array<index_t, 3>{t, te, invalid_index} : std::array<index_t, 3>{te, t, invalid_index});
+    A[n] = out_of_v ? std::array<index_t, 3>{t, te, invalid_index} : std::array<index_t, 3>{te, t, invalid_index};
     A[t][k] = n;
     A[te][ke] = n;
     vt[v] = n;
@@ -723,11 +808,13 @@ class FlipMesh {
     ++d.ears_closed;
   }
 
-  enum class Located { inside, outside, failed };
-  // Walk from t0 towards p. On success: t and barycentrics (inside) or t and the boundary slot k (outside).
+  enum class Located { inside, outside, failed, foreign };
+  // Walk from t0 towards p. On success: t and barycentrics (inside) or t and the boundary slot k
+  // (outside). A confined worker stops at the first triangle that is not its own.
   Located locate(const Vec3& p, index_t t0, index_t& t_out, std::array<double, 3>& bary, int& k_out) const {
     index_t t = t0, prev = invalid_index;
     for (std::size_t step = 0; step < opt_.max_walk; ++step) {
+      if (!own(t)) return Located::foreign;
       const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
       const Vec3 nrm = (b - a).cross(c - a);
       const double n2 = nrm.squaredNorm();
@@ -771,11 +858,12 @@ class FlipMesh {
   // the triangles near t0; the triangle containing p's projection with p nearest to its plane wins,
   // else the boundary edge of the visited triangles that p lies beyond, nearest first.
   Located locate_by_search(const Vec3& p, index_t t0, index_t& t_out, std::array<double, 3>& bary, int& k_out) {
+    std::vector<index_t>& search_list = scratch->list;
+    scratch->start();
     search_list.clear();
+    if (!own(t0)) return Located::foreign;
     search_list.push_back(t0);
-    if (search_stamp.size() < T.size()) search_stamp.resize(T.size() + T.size() / 2 + 16, 0);
-    ++search_epoch;
-    search_stamp[t0] = search_epoch;
+    scratch->insert(t0);
     double best_in = std::numeric_limits<double>::infinity(), best_out = best_in;
     index_t tin = invalid_index, tout = invalid_index;
     int kout = -1;
@@ -809,8 +897,8 @@ class FlipMesh {
       }
       for (int e = 0; e < 3; ++e) {
         const index_t u = A[t][e];
-        if (u == invalid_index || search_stamp[u] == search_epoch) continue;
-        search_stamp[u] = search_epoch;
+        if (u == invalid_index || !scratch->insert(u)) continue;
+        if (!own(u)) return Located::foreign;  // (the choice below may take any listed triangle)
         search_list.push_back(u);
       }
     }
@@ -883,25 +971,54 @@ class FlipMesh {
     return best;
   }
 
-  std::vector<index_t> search_list;
-  std::vector<std::uint32_t> search_stamp;
-  std::uint32_t search_epoch = 0;
+  // Visited set of the fallback search: it lists at most kSearchTriangles triangles and their
+  // neighbours, so a fixed open-addressing table does (an array over all triangles cost 12 bytes
+  // per point per thread); an epoch counter empties it in O(1). One per thread.
+  struct SearchScratch {
+    static constexpr std::size_t kSlots = 1024;  // > 4 * kSearchTriangles: never full
+    std::vector<index_t> list;
+    std::array<index_t, kSlots> key{};
+    std::array<std::uint32_t, kSlots> epoch_of{};
+    std::uint32_t epoch = 0;
+    void start() {
+      if (++epoch == 0) epoch_of.fill(0), epoch = 1;
+    }
+    bool insert(index_t t) {  // false if already there
+      for (std::size_t h = (std::size_t{t} * 0x9E3779B1u) & (kSlots - 1);; h = (h + 1) & (kSlots - 1)) {
+        if (epoch_of[h] != epoch) {
+          epoch_of[h] = epoch;
+          key[h] = t;
+          return true;
+        }
+        if (key[h] == t) return false;
+      }
+    }
+  };
+  SearchScratch own_scratch;
+  SearchScratch* scratch = &own_scratch;
   std::size_t walk_failures = 0, attach_refusals = 0, clamped = 0, vertex_hits = 0;
+  bool touched_foreign = false;  // a boundary fan reached another block's vertex
+  std::vector<std::pair<index_t, int>> border_edges;  // flips refused because the other side is not own
 
-  enum class Insert { ok, duplicate, failed };
+  // deferred: the insertion needs triangles of another block (nothing was changed).
+  enum class Insert { ok, duplicate, failed, deferred };
   Insert insert(index_t p, index_t start, std::vector<index_t>& stack, const CsrGraph& graph) {
     index_t t = invalid_index;
     std::array<double, 3> bary{};
     int k = -1;
+    if (guarded() && region.end_slot - region.next_slot < 4) return Insert::deferred;  // the block's slots ran out
     Located where = locate(P[p], start, t, bary, k);
     stack.clear();
     if (where == Located::failed) where = locate_by_search(P[p], start, t, bary, k);
+    if (where == Located::foreign) return Insert::deferred;
     if (where == Located::failed) {
       ++walk_failures;
       return Insert::failed;
     }
     if (where == Located::outside) {
-      if (!attach(t, k, p, stack, graph)) {
+      const Attach a = attach(t, k, p, stack, graph);
+      if (a == Attach::foreign) return Insert::deferred;
+      if (a == Attach::refused) {
         ++attach_refusals;
         return Insert::failed;
       }
@@ -924,6 +1041,7 @@ class FlipMesh {
         if ((P[v] - P[p]).norm() <= 1e-12 * scale) return Insert::duplicate;
         const index_t t2 = best_in_star(P[p], v, bary);
         if (t2 == invalid_index) return Insert::failed;
+        if (!own(t2)) return Insert::deferred;
         t = t2;
         small = 0;
         for (int i = 0; i < 3; ++i)
@@ -936,8 +1054,13 @@ class FlipMesh {
           return Insert::failed;
         }
       }
-      if (small == 1) split_edge(t, (which + 1) % 3, p, stack);
-      else split_triangle(t, p, stack);
+      if (small == 1) {
+        const index_t u = A[t][(which + 1) % 3];
+        if (u != invalid_index && !own(u)) return Insert::deferred;
+        split_edge(t, (which + 1) % 3, p, stack);
+      } else {
+        split_triangle(t, p, stack);
+      }
     }
     legalize(p, stack);
     return Insert::ok;
@@ -946,6 +1069,22 @@ class FlipMesh {
  private:
   const ReinsertOptions& opt_;
 };
+
+// Sums the counters of a block's worker into the total (flip_cap_reached: any).
+void add_counts(ReinsertDiagnostics& into, const ReinsertDiagnostics& b) {
+  into.inserted += b.inserted;
+  into.triangle_splits += b.triangle_splits;
+  into.edge_splits += b.edge_splits;
+  into.boundary_attachments += b.boundary_attachments;
+  into.duplicates += b.duplicates;
+  into.flips += b.flips;
+  into.flips_refused_existing += b.flips_refused_existing;
+  into.flips_refused_fold += b.flips_refused_fold;
+  into.seam_moves += b.seam_moves;
+  into.attach_fallbacks += b.attach_fallbacks;
+  into.ears_closed += b.ears_closed;
+  into.flip_cap_reached = into.flip_cap_reached || b.flip_cap_reached;
+}
 
 std::vector<Vec3> copy_points(const PointView& points) {
   std::vector<Vec3> P(points.size());
@@ -959,7 +1098,8 @@ std::size_t delaunay_flip_pass(const PointView& points, std::vector<Triangle>& t
   for (const Triangle& t : triangles)
     for (const index_t v : t)
       if (v >= points.size()) throw Error(ErrorCode::invalid_argument, "delaunay_flip_pass: triangle index >= point count");
-  FlipMesh mesh(copy_points(points), options);
+  MeshArrays store(copy_points(points));
+  FlipMesh mesh(store, options);
   mesh.build(triangles);
   mesh.flip_cap = 64 * triangles.size() + 1024;
   mesh.global_pass();
@@ -980,7 +1120,8 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
       if (v >= n)
         throw Error(ErrorCode::invalid_argument, "reinsert_points: site triangle " + std::to_string(t) + " has an index >= n");
 
-  FlipMesh mesh(copy_points(points), options);
+  MeshArrays store(copy_points(points));
+  FlipMesh mesh(store, options);
   // Every order below derives from the points' coordinates, not their positions in the input,
   // so a shuffled input gives the same mesh up to relabelling: site triangles are rotated to
   // start at their smallest key and sorted by key, regions are taken by their site's key, points
@@ -1001,7 +1142,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   mesh.orient_by_bfs();
   mesh.flip_cap = 64 * n + 4096;
   if (options.delaunay_passes) mesh.global_pass();
-  if (normals.size() == 3 * n) mesh.N = normals;
+  if (normals.size() == 3 * n) store.N = normals;
   if (options.refine_boundary) {
     mesh.d.boundary_splits = mesh.refine_boundary(owner, boundary.size() == n ? boundary : std::span<const std::uint8_t>{});
     mesh.d.inserted += mesh.d.boundary_splits;
@@ -1024,35 +1165,48 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   }
   // (site Morton code, hop, point key) order: a parallel sort by point key, then two stable
   // counting sorts (hop, then the rank of the owner's code). O(n log n) for the first, O(n) for the others.
+  // Every region (site owning a point, placed or not) gets a rank, so that the blocks of the
+  // parallel phase below cover the mesh's vertices too.
+  std::vector<index_t> regions;  // sites in rank order
+  std::vector<index_t> rank(n, 0);
+  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  // Morton code in the box [lo, hi]; `shifted`: in a box moved by a third of its size on every
+  // axis, so that no cell face of the shifted grid lies on one of the other at any level (a
+  // third is never a dyadic fraction).
+  auto morton = [&](index_t v, bool shifted) {
+    const Vec3 ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
+    std::uint64_t code = 0;
+    for (int c = 0; c < 3; ++c) {
+      double f = std::clamp((mesh.P[v][c] - lo[c]) / ext[c], 0.0, 1.0);
+      if (!std::isfinite(f)) f = 0;
+      if (shifted) f = (3 * f + 1) / 4;
+      code |= detail::spread21(static_cast<std::uint64_t>(f * 2097151.0)) << c;
+    }
+    return code;
+  };
+  std::vector<std::size_t> region_count;  // points of `order` per rank
   {
     tbb::parallel_sort(order.begin(), order.end(), key_less);
-    std::vector<index_t> owners;
-    for (const index_t v : order) owners.push_back(owner[v]);
-    std::sort(owners.begin(), owners.end());
-    owners.erase(std::unique(owners.begin(), owners.end()), owners.end());
-    // Regions in Morton order of their sites (21 bits per axis in the bounding box): as
-    // independent of the input order as the keys, and it keeps consecutive regions near each other
-    // in memory (hash order made the insertions twice as slow at 1e6 points).
-    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-    for (const index_t v : owners) lo = lo.cwiseMin(mesh.P[v]), hi = hi.cwiseMax(mesh.P[v]);
-    const Vec3 ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
-    auto morton = [&](index_t v) {
-      std::uint64_t code = 0;
-      for (int c = 0; c < 3; ++c) {
-        const double f = std::clamp((mesh.P[v][c] - lo[c]) / ext[c], 0.0, 1.0);
-        code |= detail::spread21(static_cast<std::uint64_t>(f * 2097151.0)) << c;
-      }
-      return code;
-    };
+    std::vector<std::uint8_t> is_region(n, 0), owns_order(n, 0);
+    for (std::size_t v = 0; v < n; ++v)
+      if (owner[v] < n) is_region[owner[v]] = 1;
+    for (const index_t v : order) owns_order[owner[v]] = 1;
+    for (std::size_t v = 0; v < n; ++v)
+      if (is_region[v]) regions.push_back(static_cast<index_t>(v));
+    // Regions in Morton order of their sites (21 bits per axis in the bounding box of the sites
+    // that own points to insert): as independent of the input order as the keys, and it keeps
+    // consecutive regions near each other in memory (hash order made the insertions twice as slow
+    // at 1e6 points).
+    for (const index_t v : regions)
+      if (owns_order[v]) lo = lo.cwiseMin(mesh.P[v]), hi = hi.cwiseMax(mesh.P[v]);
     std::vector<std::pair<std::uint64_t, index_t>> by_code;
-    by_code.reserve(owners.size());
-    for (const index_t v : owners) by_code.emplace_back(morton(v), v);
+    by_code.reserve(regions.size());
+    for (const index_t v : regions) by_code.emplace_back(morton(v, false), v);
     std::sort(by_code.begin(), by_code.end(), [&](const auto& a, const auto& b) {
       return a.first != b.first ? a.first < b.first : key_less(a.second, b.second);
     });
-    for (std::size_t i = 0; i < owners.size(); ++i) owners[i] = by_code[i].second;
-    std::vector<index_t> rank(n, 0);
-    for (std::size_t i = 0; i < owners.size(); ++i) rank[owners[i]] = static_cast<index_t>(i);
+    for (std::size_t i = 0; i < regions.size(); ++i) regions[i] = by_code[i].second;
+    for (std::size_t i = 0; i < regions.size(); ++i) rank[regions[i]] = static_cast<index_t>(i);
     std::uint32_t max_hop = 0;
     for (const index_t v : order) max_hop = std::max(max_hop, hop[v]);
     std::vector<std::size_t> count(static_cast<std::size_t>(max_hop) + 2, 0);
@@ -1060,50 +1214,211 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     for (std::size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
     std::vector<index_t> tmp(order.size());
     for (const index_t v : order) tmp[count[hop[v]]++] = v;
-    count.assign(owners.size() + 1, 0);
-    for (const index_t v : tmp) ++count[rank[owner[v]] + 1];
-    for (std::size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
+    region_count.assign(regions.size(), 0);
+    for (const index_t v : tmp) ++region_count[rank[owner[v]]];
+    count.assign(regions.size() + 1, 0);
+    for (std::size_t r = 0; r < regions.size(); ++r) count[r + 1] = count[r] + region_count[r];
     for (const index_t v : tmp) order[count[rank[owner[v]]]++] = v;
   }
 
   std::vector<index_t> stack;
   std::vector<index_t> failed;
-  auto start_of = [&](index_t p) -> index_t {
-    // Closest inserted graph neighbour one hop nearer the site; else any inserted neighbour; else the site.
+  auto start_of = [&](const FlipMesh& m, index_t p) -> index_t {
+    // Closest inserted graph neighbour one hop nearer the site; else any inserted neighbour; else
+    // the site. A confined worker looks at its own block's points only.
     index_t best = invalid_index, any = invalid_index;
     double best_d = std::numeric_limits<double>::infinity(), any_d = best_d;
     for (const index_t q : graph.neighbours_of(p)) {
-      if (mesh.vt[q] == invalid_index) continue;
-      const double dd = (mesh.P[q] - mesh.P[p]).squaredNorm();
+      if (!m.own_vertex(q) || m.vt[q] == invalid_index) continue;
+      const double dd = (m.P[q] - m.P[p]).squaredNorm();
       if (owner[q] == owner[p] && hop[q] + 1 == hop[p]) {
         if (dd < best_d || (dd == best_d && key_less(q, best))) best_d = dd, best = q;
       } else if (dd < any_d || (dd == any_d && key_less(q, any))) {
         any_d = dd, any = q;
       }
     }
-    if (best != invalid_index) return mesh.vt[best];
-    if (any != invalid_index) return mesh.vt[any];
-    return mesh.vt[owner[p]];
+    if (best != invalid_index) return m.vt[best];
+    if (any != invalid_index) return m.vt[any];
+    return m.vt[owner[p]];
   };
-  auto run = [&](const std::vector<index_t>& list, std::vector<index_t>& fail) {
+  auto run = [&](FlipMesh& m, std::span<const index_t> list, std::vector<index_t>& fail, std::vector<index_t>& stk) {
+    index_t deferred_region = invalid_index;
     for (const index_t p : list) {
-      const index_t t0 = start_of(p);
-      if (t0 == invalid_index) {
+      // A confined worker that defers a point defers the rest of its region too: a region's
+      // points go in centre out, and inserting its outer points around a gap left by a deferred
+      // inner one leaves slivers that fold (measured: folded faces 0 -> 23-54 on a 20k torus).
+      if (m.guarded() && owner[p] == deferred_region) {
         fail.push_back(p);
         continue;
       }
-      switch (mesh.insert(p, t0, stack, graph)) {
-        case FlipMesh::Insert::ok: ++mesh.d.inserted; break;
-        case FlipMesh::Insert::duplicate: ++mesh.d.duplicates; break;
-        case FlipMesh::Insert::failed: fail.push_back(p); break;
+      const index_t t0 = start_of(m, p);
+      if (t0 == invalid_index) {
+        fail.push_back(p);
+        deferred_region = owner[p];
+        continue;
+      }
+      switch (m.insert(p, t0, stk, graph)) {
+        case FlipMesh::Insert::ok: ++m.d.inserted; break;
+        case FlipMesh::Insert::duplicate: ++m.d.duplicates; break;
+        case FlipMesh::Insert::failed:
+        case FlipMesh::Insert::deferred:
+          fail.push_back(p);
+          deferred_region = owner[p];
+          break;
       }
     }
   };
-  run(order, failed);
+
+  // Region-parallel phase. The regions, in rank order, are cut into blocks of about
+  // `region_points` points to insert (a number fixed by the input, not by the thread count); each
+  // block inserts its points into its own part of the mesh, confined as RegionGuard describes,
+  // and defers what would reach beyond it. The deferred points lie along the blocks' borders: a
+  // second round cuts the regions half a block further on, so that those borders are inside its
+  // blocks, and what it defers in turn follows sequentially, in order. (Measured on a 1e6-point
+  // torus: one round defers 13% of the points with 7 blocks, 28% with 29.)
+  const std::size_t blocks =
+      options.region_points == 0 ? 1 : std::clamp<std::size_t>(order.size() / options.region_points, 1, 4096);
+  // Block of each region (by rank), for the first round: consecutive ranks of about equal point
+  // counts; for the second: the same cut along the shifted Morton order.
+  auto cut_blocks = [&](bool shifted) {
+    std::vector<std::uint16_t> region_block(regions.size());
+    std::vector<index_t> by = regions;
+    if (shifted) {
+      std::vector<std::pair<std::uint64_t, index_t>> by_code;
+      by_code.reserve(regions.size());
+      for (const index_t v : regions) by_code.emplace_back(morton(v, true), v);
+      std::sort(by_code.begin(), by_code.end(), [&](const auto& a, const auto& b) {
+        return a.first != b.first ? a.first < b.first : rank[a.second] < rank[b.second];
+      });
+      for (std::size_t i = 0; i < by.size(); ++i) by[i] = by_code[i].second;
+    }
+    std::size_t before = 0;
+    for (const index_t site : by) {
+      region_block[rank[site]] = static_cast<std::uint16_t>(std::min(blocks - 1, before * blocks / order.size()));
+      before += region_count[rank[site]];
+    }
+    return region_block;
+  };
+  // One parallel round over `list` (in order); returns the points it deferred, in order.
+  auto parallel_round = [&](std::span<const index_t> list, const std::vector<std::uint16_t>& region_block) {
+    constexpr std::uint16_t kShared = std::numeric_limits<std::uint16_t>::max();
+    const std::size_t nb = blocks;
+    // Each block's points, in list order (a stable counting sort by block).
+    std::vector<std::size_t> block_begin(nb + 1, 0);
+    for (const index_t p : list) ++block_begin[region_block[rank[owner[p]]] + 1];
+    for (std::size_t b = 0; b < nb; ++b) block_begin[b + 1] += block_begin[b];
+    std::vector<index_t> by_block(list.size());
+    {
+      std::vector<std::size_t> fill(block_begin.begin(), block_begin.end() - 1);
+      for (const index_t p : list) by_block[fill[region_block[rank[owner[p]]]]++] = p;
+    }
+    std::vector<std::uint16_t> vert_block(n, kShared);
+    for (std::size_t v = 0; v < n; ++v)
+      if (owner[v] < n) vert_block[v] = region_block[rank[owner[v]]];
+    const std::size_t first_slot = store.T.size();
+    std::vector<std::uint16_t> tri_block(first_slot, kShared);
+    for (std::size_t t = 0; t < first_slot; ++t) {
+      const Triangle& tr = store.T[t];
+      if (vert_block[tr[0]] == vert_block[tr[1]] && vert_block[tr[0]] == vert_block[tr[2]]) tri_block[t] = vert_block[tr[0]];
+    }
+    // Each vertex starts from one of its own block's triangles where it has one.
+    for (std::size_t t = 0; t < first_slot; ++t)
+      if (tri_block[t] != kShared)
+        for (const index_t v : store.T[t])
+          if (tri_block[store.vt[v]] == kShared) store.vt[v] = static_cast<index_t>(t);
+    // Slots: at most 2 new triangles per point except where an attachment closes ears (3); a
+    // block that runs short defers the rest of its points.
+    std::vector<std::size_t> slot_begin(nb + 1);
+    slot_begin[0] = first_slot;
+    for (std::size_t b = 0; b < nb; ++b) {
+      const std::size_t m = block_begin[b + 1] - block_begin[b];
+      slot_begin[b + 1] = slot_begin[b] + 2 * m + m / 8 + 16;
+    }
+    if (slot_begin[nb] >= std::size_t{invalid_index})
+      throw Error(ErrorCode::invalid_argument, "reinsert_points: too many triangles for 32-bit indices");
+    store.T.resize(slot_begin[nb], Triangle{invalid_index, invalid_index, invalid_index});
+    store.A.resize(slot_begin[nb], {invalid_index, invalid_index, invalid_index});
+    tri_block.resize(slot_begin[nb]);
+    for (std::size_t b = 0; b < nb; ++b)
+      std::fill(tri_block.begin() + static_cast<std::ptrdiff_t>(slot_begin[b]),
+                tri_block.begin() + static_cast<std::ptrdiff_t>(slot_begin[b + 1]), static_cast<std::uint16_t>(b));
+
+    std::vector<std::vector<index_t>> deferred(nb);
+    std::vector<ReinsertDiagnostics> block_diag(nb);
+    std::vector<std::array<std::size_t, 4>> block_counts(nb);
+    std::vector<std::vector<std::pair<index_t, int>>> block_border(nb);
+    std::vector<index_t> used_end(nb);
+    tbb::enumerable_thread_specific<FlipMesh::SearchScratch> scratch;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 1), [&](const tbb::blocked_range<std::size_t>& range) {
+      std::vector<index_t> stk;
+      for (std::size_t b = range.begin(); b != range.end(); ++b) {
+        FlipMesh w(store, options);
+        w.scratch = &scratch.local();
+        w.region = {tri_block, vert_block, static_cast<std::uint16_t>(b), static_cast<index_t>(slot_begin[b]),
+                    static_cast<index_t>(slot_begin[b + 1])};
+        w.flip_cap = 64 * (block_begin[b + 1] - block_begin[b]) + 4096;
+        run(w, std::span<const index_t>(by_block).subspan(block_begin[b], block_begin[b + 1] - block_begin[b]),
+            deferred[b], stk);
+        block_diag[b] = w.d;
+        block_counts[b] = {w.walk_failures, w.attach_refusals, w.clamped, w.vertex_hits};
+        used_end[b] = w.region.next_slot;
+        block_border[b].swap(w.border_edges);
+      }
+    });
+    std::vector<std::uint8_t> is_left(n, 0);
+    for (std::size_t b = 0; b < nb; ++b) {
+      add_counts(mesh.d, block_diag[b]);
+      mesh.walk_failures += block_counts[b][0];
+      mesh.attach_refusals += block_counts[b][1];
+      mesh.clamped += block_counts[b][2];
+      mesh.vertex_hits += block_counts[b][3];
+      for (const index_t p : deferred[b]) is_left[p] = 1;
+    }
+    std::vector<index_t> left;
+    for (const index_t p : list)
+      if (is_left[p]) left.push_back(p);
+    // Close the unused slots of each block's range (renumbering adjacency and vt).
+    std::vector<index_t> new_id(store.T.size(), invalid_index);
+    index_t w = 0;
+    for (std::size_t t = 0; t < first_slot; ++t) new_id[t] = w++;
+    for (std::size_t b = 0; b < nb; ++b)
+      for (std::size_t t = slot_begin[b]; t < used_end[b]; ++t) new_id[t] = w++;
+    for (std::size_t t = 0; t < store.T.size(); ++t) {
+      if (new_id[t] == invalid_index) continue;
+      std::array<index_t, 3> a = store.A[t];
+      for (index_t& u : a) u = u == invalid_index ? invalid_index : new_id[u];
+      store.T[new_id[t]] = store.T[t];
+      store.A[new_id[t]] = a;
+    }
+    store.T.resize(w);
+    store.A.resize(w);
+    for (index_t& t : store.vt)
+      if (t != invalid_index) t = new_id[t];
+    // The edges between blocks that wanted a flip: Lawson flips there before the next points
+    // are located across them (without: folds at the borders, 0 -> 3 on a 20k torus in 9 blocks).
+    if (options.delaunay_passes) {
+      std::vector<std::pair<index_t, int>> queue;
+      for (std::size_t b = nb; b-- > 0;)
+        for (auto it = block_border[b].rbegin(); it != block_border[b].rend(); ++it) queue.emplace_back(new_id[it->first], it->second);
+      mesh.flip_queue(queue);
+    }
+    return left;
+  };
+  std::vector<index_t> pending;  // points left for the sequential phase, in order
+  if (blocks > 1) {
+    pending = parallel_round(order, cut_blocks(false));
+    mesh.d.deferred = pending.size();
+    pending = parallel_round(pending, cut_blocks(true));
+    mesh.d.deferred_twice = pending.size();
+  } else {
+    pending.swap(order);
+  }
+  mesh.d.regions = blocks;
+  run(mesh, pending, failed, stack);
   for (int retry = 0; retry < 3 && !failed.empty(); ++retry) {
     mesh.allow_fallback = retry == 2;
     std::vector<index_t> again;
-    run(failed, again);
+    run(mesh, failed, again, stack);
     failed.swap(again);
   }
   mesh.d.locate_failures = failed.size();

@@ -14,7 +14,7 @@
 //  * find_outliers: per point a flag from its kNN row (criterion and its justification in
 //    clean_points.cpp): isolated (k-th-neighbour distance far larger than the smallest within a
 //    few hops) or off-surface (far from the plane of its neighbours compared with their own
-//    thickness).
+//    thickness, or far from the planes of most of its neighbours' own neighbourhoods).
 //  * clean_points chains them: exact duplicates out, kNN, near duplicates and outliers out; after
 //    a removal the kNN of the rest is recomputed and outliers searched again (at most
 //    OutlierOptions::rounds rounds). Its kNN rows index `kept`. Clean input costs one kNN pass.
@@ -24,7 +24,8 @@
 //    order, and class merging is sequential over a sorted candidate list).
 // Complexity: exact_duplicates O(n) expected (one hash-table pass; a second pass only when some
 // point has a twin), memory 8 bytes x 2n to 4n (table) + 4n. near_duplicates O(n k) scan, O(m k α) for
-// the m candidates. find_outliers O(n k (hops + 1)) time, O(n) memory. clean_points: those plus
+// the m candidates. find_outliers O(n k (hops + 1)) time plus k plane fits for each point whose own
+// plane had to be fitted (neighbours not around it: boundary, off-surface), O(n) memory. clean_points: those plus
 // one kNN per round that removed something (at most rounds + 1 in all). No allocation per point.
 // Thread-safety: pure functions; run in the caller's tbb::task_arena.
 #pragma once
@@ -58,6 +59,9 @@ struct OutlierOptions {
   /// it + residual_spacing x the point's k-th-neighbour distance.
   double residual_sigmas = 4.0;
   double residual_spacing = 0.25;
+  /// ...or, for a point its own plane keeps: off the planes of more than vote_fraction of its
+  /// unflagged neighbours by the same bound (their thickness, the larger of the two r). >= 1: no vote.
+  double vote_fraction = 0.75;
   /// Detection rounds (clean_points): after a round that removed points, the kNN of the rest is
   /// recomputed and the criteria applied again, since outliers hide one another.
   unsigned rounds = 3;

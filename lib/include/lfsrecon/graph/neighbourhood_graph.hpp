@@ -28,7 +28,9 @@
 // Large arrays are advised as transparent huge pages (first-touch page faults dominate otherwise).
 //
 // Requirements on knn: the exact kNN rows of these points (as every KnnMethod returns); a row
-// naming the same point twice is rejected.
+// naming the same point twice is rejected. knn->dist2 may be empty (a caller that freed it to save
+// 8 bytes per neighbour): the reach of each row is then computed from the points with the kNN
+// contract's formula, which gives the same bits, so the graph is the same.
 //
 // Samples with non-finite phi are degenerate: they get no edges at all (they are counted).
 // Complexity: O(n) for the grid (radix sort) + O(n k + sum of ball sizes) expected; memory besides

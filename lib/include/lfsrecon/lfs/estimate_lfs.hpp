@@ -37,6 +37,16 @@ enum class HsMode : std::uint8_t {
   bisector_line,
 };
 
+/// How the distance from a sample failing Lemma 5 to the sample front (front_distance) is estimated.
+enum class FrontEstimate : std::uint8_t {
+  /// Distance to the nearest chord g1 g2 of a failing angular gap.
+  chord,
+  /// Mean of that chord distance and the support distance (how far s lies behind its outermost
+  /// neighbour in the direction across that chord): less sensitive to which two front samples bound
+  /// the gap. Measured flag precision/recall against the sample truth in estimate_lfs.cpp.
+  chord_and_support,
+};
+
 struct LfsOptions {
   std::size_t k = 0;              ///< neighbours per point; 0 = every column of the KnnResult
   bool boundary_guard = true;     ///< apply H_s to samples failing Lemma 5 (false: ablation)
@@ -51,8 +61,10 @@ struct LfsOptions {
   /// is_boundary for samples failing Lemma 5: only when the estimated distance to the sample front
   /// (front_distance) is <= boundary_band * (local spacing: mean nearest-neighbour distance of s and
   /// its k neighbours). +inf = every sample failing Lemma 5 (the literal premise test). Does not
-  /// affect φ: H_s is applied on every failure.
-  double boundary_band = 0.8;
+  /// affect φ: H_s is applied on every failure. 0.9 pairs with chord_and_support; with
+  /// FrontEstimate::chord the balanced value is 0.8 (the previous default).
+  double boundary_band = 0.9;
+  FrontEstimate front_estimate = FrontEstimate::chord_and_support;
   bool early_exit = true;         ///< security-radius exit (identical cells; off only for testing)
   std::size_t grain = 512;        ///< points per parallel task
 };
@@ -77,8 +89,8 @@ struct LfsResult {
   /// boundary_band local spacings (see LfsOptions::boundary_band)
   std::vector<std::uint8_t> is_boundary;
   std::vector<CellStatus> status;     ///< n
-  /// n; distance from s to the nearest chord g1 g2 of an angular gap failing Lemma 5 (the local
-  /// sample front; 0 when s lies on it, i.e. a gap >= 180°), +inf when Lemma 5 holds, NaN if degenerate.
+  /// n; estimated distance from s to the local sample front (LfsOptions::front_estimate; 0 when s
+  /// lies on it, i.e. a gap >= 180°), +inf when Lemma 5 holds, NaN if degenerate.
   std::vector<double> front_distance;
   LfsDiagnostics diagnostics;
 };

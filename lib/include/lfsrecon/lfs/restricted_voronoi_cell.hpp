@@ -60,9 +60,14 @@ class RestrictedVoronoiCell {
     const detail::HalfPlane box[4] = {{1, 0, half_size}, {0, 1, half_size}, {-1, 0, half_size}, {0, -1, half_size}};
     for (const auto& h : box) planes_[plane_count_++] = h;
     size_ = 4;
-    for (int t = 0; t < 4; ++t) lines_[cur_][t] = static_cast<std::uint16_t>(t);
-    for (int t = 0; t < 4; ++t) make_vertex(lines_[cur_][t], lines_[cur_][(t + 1) % 4], verts_[cur_][t]);
-    update_radius();
+    Soa& c = buf_[0];
+    for (int t = 0; t < 4; ++t) c.line[t] = static_cast<std::uint16_t>(t);
+    double up = 0;
+    for (int t = 0; t < 4; ++t) {
+      make_vertex(c.line[t], c.line[(t + 1) % 4], c, t);
+      up = c.ru[t] > up ? c.ru[t] : up;
+    }
+    radius2_upper_ = up * up * (1.0 + 1e-14);
   }
 
   /// Clips by {x : h.ax x + h.ay y <= h.b}. Requires h.b >= 0: s inside or on the line (b = 0 is
@@ -75,128 +80,155 @@ class RestrictedVoronoiCell {
     const double a2 = h.ax * h.ax + h.ay * h.ay;
     if (h.b * h.b > radius2_upper_ * a2 * (1.0 + 1e-12)) return ClipOutcome::unchanged;
 
-    int sgn[kMaxCellPlanes];
-    int out = 0;
-    for (int t = 0; t < size_; ++t) {
-      sgn[t] = vertex_side(t, h);
-      out += sgn[t] < 0;
+    // Signs of a_k . v - b_k, negated: +1 inside, 0 on, -1 outside. Uses the cached N, D:
+    // det3(i,j,k) = b_k D - (a_kx N_x + a_ky N_y), with D = D(i,j) > 0 for consecutive CCW edges.
+    // Filter: N and D carry errors <= (2u+u^2) P; three products and two sums add <= 3u (1+3u) of
+    // the same permanent, so 6u * fl(PERM) bounds the error as in detail::det3_value. A branch-free
+    // pass over the arrays (vectorisable), then the exact predicate for the rare undecided vertex.
+    const Soa& c = buf_[cur_];
+    const int n = size_;
+    const double kb = h.b, kx = h.ax, ky = h.ay;
+    const double akb = std::fabs(kb), akx = std::fabs(kx), aky = std::fabs(ky);
+    int sgn[kMaxCellPlanes + 1];
+    int out = 0, undecided = 0;
+    for (int t = 0; t < n; ++t) {
+      const double det = kb * c.d[t] - (kx * c.nx[t] + ky * c.ny[t]);
+      const double bound = 6.0 * detail::kEps * (akb * c.pd[t] + akx * c.pnx[t] + aky * c.pny[t]);
+      const int in = det > bound, ou = -det > bound;
+      sgn[t] = in - ou;
+      out += ou;
+      undecided += 1 - in - ou;
+    }
+    if (undecided != 0) {
+      for (int t = 0; t < n; ++t)
+        if (sgn[t] == 0) {
+          const int i = c.line[t], j = c.line[t + 1 == n ? 0 : t + 1];
+          sgn[t] = detail::det3_sign_exact(planes_[i], planes_[j], h);
+          out += sgn[t] < 0;
+        }
     }
     if (out == 0) return ClipOutcome::unchanged;  // no vertex strictly outside: at most touching
+    sgn[n] = sgn[0];  // cyclic successor without a modulo
+    const auto next = [n](int t) noexcept { return t + 1 == n ? 0 : t + 1; };
     // Vertices on the line join the cut (perturbation "new line inwards"): a run of <= 0 signs.
     int t0 = -1;  // last strictly-inside vertex before the run
-    for (int t = 0; t < size_; ++t)
-      if (sgn[t] > 0 && sgn[(t + 1) % size_] <= 0) {
+    for (int t = 0; t < n; ++t)
+      if (sgn[t] > 0 && sgn[t + 1] <= 0) {
         t0 = t;
         break;
       }
     if (t0 < 0) return ClipOutcome::invalid;  // no vertex strictly inside: would leave no area
-    int t1 = (t0 + 1) % size_;                 // last vertex of the run
-    while (sgn[(t1 + 1) % size_] <= 0) t1 = (t1 + 1) % size_;
+    int t1 = next(t0);                         // last vertex of the run
+    while (sgn[t1 + 1] <= 0) t1 = next(t1);
     // Exact signs of a convex polygon: everything after the run must be strictly inside.
-    for (int t = (t1 + 1) % size_; t != t0; t = (t + 1) % size_)
+    for (int t = next(t1); t != t0; t = next(t))
       if (sgn[t] <= 0) return ClipOutcome::invalid;
 
     // New cycle: line[t1+1] ... line[t0+1] (kept vertices t1+1 .. t0), then the new line k.
     // Written into the other ping-pong buffer.
-    std::uint16_t* nl = lines_[1 - cur_].data();
-    CellVertex* nv = verts_[1 - cur_].data();
+    Soa& o = buf_[1 - cur_];
     int m = 0;
-    for (int e = (t1 + 1) % size_;; e = (e + 1) % size_) {
-      nl[m] = lines_[cur_][e];
-      nv[m] = verts_[cur_][e];
+    double up = 0;
+    for (int e = next(t1);; e = next(e)) {
+      o.line[m] = c.line[e];
+      o.nx[m] = c.nx[e];
+      o.ny[m] = c.ny[e];
+      o.d[m] = c.d[e];
+      o.pnx[m] = c.pnx[e];
+      o.pny[m] = c.pny[e];
+      o.pd[m] = c.pd[e];
+      o.ru[m] = c.ru[e];
+      up = c.ru[e] > up ? c.ru[e] : up;
       ++m;
       if (e == t0) break;
     }
-    const std::uint16_t cut_a = lines_[cur_][(t0 + 1) % size_];
-    const std::uint16_t cut_b = lines_[cur_][(t1 + 1) % size_];
-    nl[m] = cut_a;
-    make_vertex(cut_a, static_cast<std::uint16_t>(k), nv[m]);
+    const std::uint16_t cut_a = c.line[next(t0)];
+    const std::uint16_t cut_b = c.line[next(t1)];
+    o.line[m] = cut_a;
+    make_vertex(cut_a, static_cast<std::uint16_t>(k), o, m);
+    up = o.ru[m] > up ? o.ru[m] : up;
     ++m;
-    nl[m] = static_cast<std::uint16_t>(k);
-    make_vertex(static_cast<std::uint16_t>(k), cut_b, nv[m]);
+    o.line[m] = static_cast<std::uint16_t>(k);
+    make_vertex(static_cast<std::uint16_t>(k), cut_b, o, m);
+    up = o.ru[m] > up ? o.ru[m] : up;
     ++m;
     cur_ = 1 - cur_;
     size_ = m;
     ++plane_count_;
-    update_radius();
+    radius2_upper_ = up * up * (1.0 + 1e-14);
     return ClipOutcome::clipped;
   }
 
   [[nodiscard]] int size() const noexcept { return size_; }
-  [[nodiscard]] const CellVertex& vertex(int t) const noexcept { return verts_[cur_][t]; }
+  /// Vertex t (between edges t and t+1), coordinates constructed on demand from the cached N, D.
+  [[nodiscard]] CellVertex vertex(int t) const noexcept {
+    const Soa& c = buf_[cur_];
+    return CellVertex{c.nx[t] / c.d[t], c.ny[t] / c.d[t], c.nx[t], c.ny[t], c.d[t], c.pnx[t], c.pny[t], c.pd[t], c.ru[t]};
+  }
   /// Half-plane id of edge t (the edge from vertex t-1 to vertex t); ids 0..3 are box sides,
   /// then the clipping half-planes in the order they cut the cell (ids of non-cutting ones are reused).
-  [[nodiscard]] int edge_plane(int t) const noexcept { return lines_[cur_][t]; }
+  [[nodiscard]] int edge_plane(int t) const noexcept { return buf_[cur_].line[t]; }
   [[nodiscard]] const detail::HalfPlane& plane(int id) const noexcept { return planes_[id]; }
   /// True while some box side is still an edge: the neighbours did not bound the cell.
   [[nodiscard]] bool touches_box() const noexcept {
     for (int t = 0; t < size_; ++t)
-      if (lines_[cur_][t] < 4) return true;
+      if (buf_[cur_].line[t] < 4) return true;
     return false;
   }
   /// Squared distance from s to the furthest constructed vertex (φ² before any restriction).
-  [[nodiscard]] double max_radius2() const noexcept { return radius2_; }
+  /// Computed on demand (O(size)): clipping only maintains the certified bound below.
+  [[nodiscard]] double max_radius2() const noexcept {
+    const Soa& c = buf_[cur_];
+    double r2 = 0;
+    for (int t = 0; t < size_; ++t) {
+      const double x = c.nx[t] / c.d[t], y = c.ny[t] / c.d[t];
+      const double d2 = x * x + y * y;
+      r2 = d2 > r2 ? d2 : r2;
+    }
+    return r2;
+  }
   /// Certified upper bound on the exact squared radius (includes the construction error).
   [[nodiscard]] double radius2_upper() const noexcept { return radius2_upper_; }
 
  private:
-  // Sign of a_k . v - b_k for vertex t, negated: +1 inside, 0 on, -1 outside. Uses the cached N, D:
-  // det3(i,j,k) = b_k D - (a_kx N_x + a_ky N_y), with D = D(i,j) > 0 for consecutive CCW edges.
-  // Filter: N and D carry errors <= (2u+u^2) P; three products and two sums add <= 3u (1+3u) of the
-  // same permanent, so 6u * fl(PERM) bounds the error as in detail::det3_value.
-  int vertex_side(int t, const detail::HalfPlane& k) const noexcept {
-    const CellVertex& v = verts_[cur_][t];
-    const double det = k.b * v.d - (k.ax * v.nx + k.ay * v.ny);
-    const double perm = std::fabs(k.b) * v.pd + std::fabs(k.ax) * v.pnx + std::fabs(k.ay) * v.pny;
-    const double bound = 6.0 * detail::kEps * perm;
-    if (det > bound) return 1;
-    if (-det > bound) return -1;
-    const int i = lines_[cur_][t], j = lines_[cur_][(t + 1) % size_];
-    return detail::det3_sign_exact(planes_[i], planes_[j], k);
-  }
+  // The polygon as parallel arrays (struct of arrays), so that the side test of a clip runs as one
+  // branch-free loop over contiguous doubles; line[t] is the id of edge t.
+  struct Soa {
+    double nx[kMaxCellPlanes], ny[kMaxCellPlanes], d[kMaxCellPlanes];
+    double pnx[kMaxCellPlanes], pny[kMaxCellPlanes], pd[kMaxCellPlanes];
+    double ru[kMaxCellPlanes];  // certified upper bound on the exact |v|
+    std::uint16_t line[kMaxCellPlanes];
+  };
 
-  void make_vertex(std::uint16_t i, std::uint16_t j, CellVertex& out) const noexcept {
+  void make_vertex(std::uint16_t i, std::uint16_t j, Soa& out, int t) const noexcept {
     const detail::HalfPlane& p = planes_[i];
     const detail::HalfPlane& q = planes_[j];
     const double dl = p.ax * q.ay, dr = p.ay * q.ax;
     const double xl = p.b * q.ay, xr = q.b * p.ay;
     const double yl = p.ax * q.b, yr = q.ax * p.b;
-    out.d = dl - dr;
-    out.nx = xl - xr;
-    out.ny = yl - yr;
-    out.pd = std::fabs(dl) + std::fabs(dr);
-    out.pnx = std::fabs(xl) + std::fabs(xr);
-    out.pny = std::fabs(yl) + std::fabs(yr);
-    out.x = out.nx / out.d;
-    out.y = out.ny / out.d;
+    const double d = dl - dr, nx = xl - xr, ny = yl - yr;
+    const double pd = std::fabs(dl) + std::fabs(dr), pnx = std::fabs(xl) + std::fabs(xr),
+                 pny = std::fabs(yl) + std::fabs(yr);
+    out.d[t] = d;
+    out.nx[t] = nx;
+    out.ny[t] = ny;
+    out.pd[t] = pd;
+    out.pnx[t] = pnx;
+    out.pny[t] = pny;
     // |v| = |N| / |D| with |N - N^| <= eN, |D - D^| <= eD (3u P, see det2_sign). The factor
     // (1 + 1e-14) absorbs the ~10 roundings of this bound's own evaluation (each <= 1.1e-16).
-    const double e_n = 3.0 * detail::kEps * (out.pnx + out.pny);
-    const double e_d = 3.0 * detail::kEps * out.pd;
-    const double den = std::fabs(out.d) - e_d;
-    out.radius_upper = den > 0 ? (std::sqrt(out.nx * out.nx + out.ny * out.ny) + e_n) / den * (1.0 + 1e-14)
-                               : std::numeric_limits<double>::infinity();
-  }
-
-  void update_radius() noexcept {
-    double r2 = 0, up = 0;
-    for (int t = 0; t < size_; ++t) {
-      const CellVertex& v = verts_[cur_][t];
-      const double d2 = v.x * v.x + v.y * v.y;
-      r2 = d2 > r2 ? d2 : r2;
-      up = v.radius_upper > up ? v.radius_upper : up;
-    }
-    radius2_ = r2;
-    radius2_upper_ = up * up * (1.0 + 1e-14);
+    const double e_n = 3.0 * detail::kEps * (pnx + pny);
+    const double e_d = 3.0 * detail::kEps * pd;
+    const double den = std::fabs(d) - e_d;
+    out.ru[t] = den > 0 ? (std::sqrt(nx * nx + ny * ny) + e_n) / den * (1.0 + 1e-14)
+                        : std::numeric_limits<double>::infinity();
   }
 
   std::array<detail::HalfPlane, kMaxCellPlanes> planes_{};
-  std::array<std::uint16_t, kMaxCellPlanes> lines_[2]{};
-  std::array<CellVertex, kMaxCellPlanes> verts_[2]{};
-  int cur_ = 0;  // current buffer of the ping-pong pair
+  Soa buf_[2]{};  // ping-pong pair: a clip writes the new polygon into the other buffer
+  int cur_ = 0;   // current buffer
   int plane_count_ = 0;
   int size_ = 0;
-  double radius2_ = 0;
   double radius2_upper_ = 0;
 };
 

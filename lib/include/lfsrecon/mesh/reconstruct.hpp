@@ -14,6 +14,11 @@
 // Errors: Error(cancelled) when the progress callback returns false; Error(invalid_argument) for
 // options out of range. Runs in the caller's tbb::task_arena.
 // Complexity: O(n k) time for the local stages, dominated by kNN and φ; memory O(n (k + degree)).
+// Memory: each stage's arrays are freed when the last stage reading them ends (the kNN distances
+// after φ, the kNN rows after the graph, the subsample and adjacency before reinsertion, the graph
+// and regions after it) and the outputs are allocated last. Measured peak RSS of the CLI (which
+// holds the input as doubles) on a jittered torus, k = 16, 2 threads: 283 B/point at 1e6 and 1e7
+// points; the peak is inside reinsertion, the kNN stage (12 B per neighbour) comes second.
 #pragma once
 #include <cstdint>
 #include <functional>

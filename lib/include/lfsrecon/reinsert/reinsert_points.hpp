@@ -33,14 +33,17 @@
 // component), the Euler characteristic and the number of boundary loops unchanged.
 //
 // Order: points sorted by (Morton code of the site, hop, point key) - region by region, centre
-// out; code and keys come from the coordinates, so the input order does not matter. Sequential and
-// deterministic [the region-parallel variant of pipeline.md §2.7 is not implemented]; points whose
-// walk fails are retried after the others (three rounds; the last may attach where the mesh
-// already folds rather than leave the point out).
+// out; code and keys come from the coordinates, so the input order does not matter. Region-parallel
+// (pipeline.md §2.7): consecutive regions form blocks of about `region_points` points; the blocks
+// insert in parallel, each confined to the triangles whose vertices are all its own, and defer
+// any point whose walk, split, attachment or flip would reach beyond them; the deferred points are
+// then inserted sequentially in order. Deterministic for any thread count (the blocks depend on
+// the input only). Points whose walk fails are retried after the others (three rounds; the last
+// may attach where the mesh already folds rather than leave the point out).
 // Complexity: O(n log n) for the order (one parallel sort by key, two counting sorts), O(n)
 // expected for the insertions (O(1) walk and flips per point).
 // Memory: positions copy + 3 index triples per triangle + one triangle per vertex.
-// Thread-safety: reentrant; sequential.
+// Thread-safety: reentrant; parallel inside (oneTBB, the caller's arena).
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -74,6 +77,12 @@ struct ReinsertOptions {
   /// inside it), recursively, so that the boundary follows the sample's front before the interior
   /// fills in.
   bool refine_boundary = true;
+  /// Region-parallel insertion: the regions are cut into blocks of about this many points to
+  /// insert (fixed by the input, not by the thread count, so the mesh is the same for any number
+  /// of threads); blocks insert in parallel, each in its own part of the mesh, and what reaches
+  /// into another block's part is inserted afterwards in order. Fewer than 2 × this many points,
+  /// or 0: sequential.
+  std::size_t region_points = 65536;
 };
 
 struct ReinsertDiagnostics {
@@ -97,6 +106,9 @@ struct ReinsertDiagnostics {
   std::size_t ears_closed = 0;         ///< cracks at a boundary vertex closed by an ear triangle
   std::size_t boundary_splits = 0;     ///< site boundary edges split from outside before the insertions (in `inserted`)
   std::size_t peeled = 0;              ///< boundary triangles carved away after the insertions
+  std::size_t regions = 0;             ///< blocks of the region-parallel phase (1: sequential)
+  std::size_t deferred = 0;            ///< points the first parallel round left to the second
+  std::size_t deferred_twice = 0;      ///< points the second round left to the sequential phase
   bool flip_cap_reached = false;       ///< safety cap on flips hit (mesh still valid, maybe not Delaunay)
 };
 
