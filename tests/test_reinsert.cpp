@@ -70,9 +70,7 @@ double worst_delaunay_violation(const mt::Sample& s, const std::vector<Triangle>
   return worst;
 }
 
-TEST(Reinsert, PlanarDiskIsDelaunayAndComplete) {
-  const mt::Sample s = mt::planar_disk(1.0, 0.05, 0.4);
-  const Full f = full(s, 1.6 * 0.05, 3);
+void expect_complete_delaunay_disk(const mt::Sample& s, const Full& f) {
   const mt::Topo t = mt::topo(f.tris);
   expect_manifold(t);
   EXPECT_EQ(t.euler, 1);
@@ -86,6 +84,11 @@ TEST(Reinsert, PlanarDiskIsDelaunayAndComplete) {
   EXPECT_GE(worst_delaunay_violation(s, f.tris), -1e-9);
   // Vertices are the input points in input order.
   EXPECT_EQ(f.out.mesh.vertices, s.xyz);
+}
+
+TEST(Reinsert, PlanarDiskIsDelaunayAndComplete) {
+  const mt::Sample s = mt::planar_disk(1.0, 0.05, 0.4);
+  expect_complete_delaunay_disk(s, full(s, 1.6 * 0.05, 3));
 }
 
 TEST(Reinsert, KeepsEulerCharacteristicAndLoops) {
@@ -174,14 +177,7 @@ TEST(ReinsertRegions, PlanarDiskIsDelaunayAndComplete) {
   EXPECT_GT(d.deferred, 0u);
   EXPECT_LT(d.deferred, s.size() * 3 / 4);  // most points went in during the first round
   EXPECT_LE(d.deferred_twice, d.deferred);
-  const mt::Topo t = mt::topo(f.tris);
-  expect_manifold(t);
-  EXPECT_EQ(t.euler, 1);
-  EXPECT_EQ(t.loops, 1u);
-  EXPECT_TRUE(t.consistent);
-  EXPECT_EQ(f.out.used_points, s.size());
-  EXPECT_GE(worst_delaunay_violation(s, f.tris), -1e-9);
-  EXPECT_EQ(f.out.mesh.vertices, s.xyz);
+  expect_complete_delaunay_disk(s, f);
 }
 
 TEST(ReinsertRegions, KeepsTopologyOfClosedAndBoundedShapes) {

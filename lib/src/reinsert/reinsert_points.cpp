@@ -290,6 +290,22 @@ class FlipMesh {
     vt[y] = u;
   }
 
+  // Keeps the triangles with new_id[t] != invalid_index (nothing links to the others), moved to
+  // new_id[t] < count in increasing order; adjacency and vt follow. O(T + n).
+  void compact(const std::vector<index_t>& new_id, index_t count) {
+    for (std::size_t t = 0; t < T.size(); ++t) {
+      if (new_id[t] == invalid_index) continue;
+      std::array<index_t, 3> a = A[t];
+      for (index_t& u : a) u = u == invalid_index ? invalid_index : new_id[u];
+      T[new_id[t]] = T[t];
+      A[new_id[t]] = a;
+    }
+    T.resize(count);
+    A.resize(count);
+    for (index_t& t : vt)
+      if (t != invalid_index) t = new_id[t];
+  }
+
   // Lawson legalisation around the new vertex p: stack of triangles whose edge opposite p is checked.
   void legalize(index_t p, std::vector<index_t>& stack) {
     while (!stack.empty()) {
@@ -1377,23 +1393,13 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     std::vector<index_t> left;
     for (const index_t p : list)
       if (is_left[p]) left.push_back(p);
-    // Close the unused slots of each block's range (renumbering adjacency and vt).
+    // Close the unused slots of each block's range.
     std::vector<index_t> new_id(store.T.size(), invalid_index);
     index_t w = 0;
     for (std::size_t t = 0; t < first_slot; ++t) new_id[t] = w++;
     for (std::size_t b = 0; b < nb; ++b)
       for (std::size_t t = slot_begin[b]; t < used_end[b]; ++t) new_id[t] = w++;
-    for (std::size_t t = 0; t < store.T.size(); ++t) {
-      if (new_id[t] == invalid_index) continue;
-      std::array<index_t, 3> a = store.A[t];
-      for (index_t& u : a) u = u == invalid_index ? invalid_index : new_id[u];
-      store.T[new_id[t]] = store.T[t];
-      store.A[new_id[t]] = a;
-    }
-    store.T.resize(w);
-    store.A.resize(w);
-    for (index_t& t : store.vt)
-      if (t != invalid_index) t = new_id[t];
+    mesh.compact(new_id, w);
     // The edges between blocks that wanted a flip: Lawson flips there before the next points
     // are located across them (without: folds at the borders, 0 -> 3 on a 20k torus in 9 blocks).
     if (options.delaunay_passes) {
@@ -1430,20 +1436,12 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals);
   mesh.d.peeled = options.peel_boundary ? mesh.peel(std::cos(options.peel_angle_degrees * std::numbers::pi / 180.0)) : 0;
   if (mesh.d.peeled > 0) {
-    // Compact the triangles, renumbering the adjacency (peeled triangles were unlinked already).
+    // Peeled triangles were unlinked already.
     std::vector<index_t> new_id(mesh.T.size(), invalid_index);
     index_t w = 0;
     for (std::size_t t = 0; t < mesh.T.size(); ++t)
       if (mesh.alive[t]) new_id[t] = w++;
-    for (std::size_t t = 0; t < mesh.T.size(); ++t) {
-      if (!mesh.alive[t]) continue;
-      std::array<index_t, 3> a = mesh.A[t];
-      for (index_t& u : a) u = u == invalid_index ? invalid_index : new_id[u];
-      mesh.T[new_id[t]] = mesh.T[t];
-      mesh.A[new_id[t]] = a;
-    }
-    mesh.T.resize(w);
-    mesh.A.resize(w);
+    mesh.compact(new_id, w);
   }
 
   ReconstructedMesh out;
