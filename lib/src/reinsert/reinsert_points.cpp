@@ -66,8 +66,7 @@ class FlipMesh {
   std::vector<index_t>& vt;
   std::span<const float>& N;
   ReinsertDiagnostics d;
-  std::size_t flip_cap = 0;
-  std::size_t flip_base = 0;  // d.flips when the current block started (the cap is per block)
+  std::size_t flip_cap = 0;  // on d.flips; a block's worker starts at 0, so its cap is per block
   RegionGuard region;
 
   bool guarded() const { return !region.tri_block.empty(); }
@@ -254,7 +253,7 @@ class FlipMesh {
     const index_t w = T[u][(ku + 2) % 3];
     if (w == p) return false;
     if (!(cot(P[p], P[x], P[y]) + cot(P[w], P[y], P[x]) < -kFlipTol)) return false;
-    if (d.flips - flip_base >= flip_cap) {
+    if (d.flips >= flip_cap) {
       d.flip_cap_reached = true;
       return false;
     }
@@ -341,8 +340,9 @@ class FlipMesh {
 
   // Every interior edge in (t, k) order, flipped while not locally Delaunay. Only the edges that
   // fail the Delaunay test (or lie on a seam, whose move try_flip makes first) are queued: an edge
-  // that passes can only start to fail through a flip of its quad, which queues it again, so the
-  // outcome is that of queueing all of them, at a fraction of the sequential cost.
+  // that passes can only start to fail through a flip of its quad, which queues it again. (Queueing
+  // all of them differs only where a refusal for an existing edge (p, w) is lifted by a later
+  // flip elsewhere; the same flip count was measured on a 1e6-point torus.) The scan is parallel.
   void global_pass() {
     std::vector<std::pair<index_t, int>> queue = interior_edges_where([&](index_t t, int k) {
       const index_t u = A[t][k];
@@ -1289,9 +1289,12 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   // `region_points` points to insert (a number fixed by the input, not by the thread count); each
   // block inserts its points into its own part of the mesh, confined as RegionGuard describes,
   // and defers what would reach beyond it. The deferred points lie along the blocks' borders: a
-  // second round cuts the regions half a block further on, so that those borders are inside its
-  // blocks, and what it defers in turn follows sequentially, in order. (Measured on a 1e6-point
-  // torus: one round defers 13% of the points with 7 blocks, 28% with 29.)
+  // second round cuts the regions into blocks along the Morton order of a shifted grid, whose
+  // borders cross the first ones instead of following them, and what it defers in turn follows
+  // sequentially, in order. (Measured on a 1e6-point torus, 2 threads: 7 / 14 / 29 blocks defer
+  // 13 / 20 / 28% of the points in the first round and leave 0.7 / 3.4 / 6.8% after the second;
+  // the same cut shifted by half a block in the first order left 7% of 13%: Morton blocks share
+  // the faces of the coarse cells.)
   const std::size_t blocks =
       options.region_points == 0 ? 1 : std::clamp<std::size_t>(order.size() / options.region_points, 1, 4096);
   // Block of each region (by rank), for the first round: consecutive ranks of about equal point

@@ -36,13 +36,16 @@
 // out; code and keys come from the coordinates, so the input order does not matter. Region-parallel
 // (pipeline.md §2.7): consecutive regions form blocks of about `region_points` points; the blocks
 // insert in parallel, each confined to the triangles whose vertices are all its own, and defer
-// any point whose walk, split, attachment or flip would reach beyond them; the deferred points are
-// then inserted sequentially in order. Deterministic for any thread count (the blocks depend on
-// the input only). Points whose walk fails are retried after the others (three rounds; the last
+// any point whose walk, split or attachment would reach beyond them (a flip across a border waits
+// for the end of the round); a second parallel round with blocks cut along a shifted Morton order
+// takes most deferred points, and the rest are inserted sequentially in order. Deterministic for
+// any thread count (the blocks depend on the input only). Points whose walk fails are retried after the others (three rounds; the last
 // may attach where the mesh already folds rather than leave the point out).
 // Complexity: O(n log n) for the order (one parallel sort by key, two counting sorts), O(n)
 // expected for the insertions (O(1) walk and flips per point).
-// Memory: positions copy + 3 index triples per triangle + one triangle per vertex.
+// Memory: positions copy + 3 index triples per triangle + one triangle per vertex; in the parallel
+// rounds each block's slot range (2.125 triangles per point) and 2-byte block ids per point and
+// per triangle.
 // Thread-safety: reentrant; parallel inside (oneTBB, the caller's arena).
 #pragma once
 #include <cstddef>
@@ -80,8 +83,8 @@ struct ReinsertOptions {
   /// Region-parallel insertion: the regions are cut into blocks of about this many points to
   /// insert (fixed by the input, not by the thread count, so the mesh is the same for any number
   /// of threads); blocks insert in parallel, each in its own part of the mesh, and what reaches
-  /// into another block's part is inserted afterwards in order. Fewer than 2 × this many points,
-  /// or 0: sequential.
+  /// into another block's part goes to a second round of differently cut blocks, then in order.
+  /// Fewer than 2 × this many points, or 0: sequential.
   std::size_t region_points = 65536;
 };
 
