@@ -370,7 +370,8 @@ class PointWorker {
   // beyond the sample front by a random margin (up to about a Poisson radius); the support line
   // rests on the outermost of several front samples, so its margin is smaller and less variable
   // than that of the two chord samples, but it overshoots when the front is curved or ragged.
-  // Averaging the two measured best against the sample truth (lfs4 analysis in the report).
+  // Averaging the two measured best against the sample truth (figures in the header comment and
+  // in test_lfs.cpp's BoundaryFlag test).
   double blended_front(int t, double chord) const noexcept {
     const int g = gap_from_[t], h = gap_to_[t];
     const double ax = planes_[h].ay - planes_[g].ay, ay = planes_[g].ax - planes_[h].ax;

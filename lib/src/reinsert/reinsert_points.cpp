@@ -1189,8 +1189,8 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   // Morton code in the box [lo, hi]; `shifted`: in a box moved by a third of its size on every
   // axis, so that no cell face of the shifted grid lies on one of the other at any level (a
   // third is never a dyadic fraction).
+  Vec3 ext = Vec3::Zero();  // hi - lo, set with them
   auto morton = [&](index_t v, bool shifted) {
-    const Vec3 ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
     std::uint64_t code = 0;
     for (int c = 0; c < 3; ++c) {
       double f = std::clamp((mesh.P[v][c] - lo[c]) / ext[c], 0.0, 1.0);
@@ -1215,6 +1215,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     // at 1e6 points).
     for (const index_t v : regions)
       if (owns_order[v]) lo = lo.cwiseMin(mesh.P[v]), hi = hi.cwiseMax(mesh.P[v]);
+    ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
     std::vector<std::pair<std::uint64_t, index_t>> by_code;
     by_code.reserve(regions.size());
     for (const index_t v : regions) by_code.emplace_back(morton(v, false), v);
@@ -1321,11 +1322,10 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   // One parallel round over `list` (in order); returns the points it deferred, in order.
   auto parallel_round = [&](std::span<const index_t> list, const std::vector<std::uint16_t>& region_block) {
     constexpr std::uint16_t kShared = std::numeric_limits<std::uint16_t>::max();
-    const std::size_t nb = blocks;
     // Each block's points, in list order (a stable counting sort by block).
-    std::vector<std::size_t> block_begin(nb + 1, 0);
+    std::vector<std::size_t> block_begin(blocks + 1, 0);
     for (const index_t p : list) ++block_begin[region_block[rank[owner[p]]] + 1];
-    for (std::size_t b = 0; b < nb; ++b) block_begin[b + 1] += block_begin[b];
+    for (std::size_t b = 0; b < blocks; ++b) block_begin[b + 1] += block_begin[b];
     std::vector<index_t> by_block(list.size());
     {
       std::vector<std::size_t> fill(block_begin.begin(), block_begin.end() - 1);
@@ -1347,28 +1347,28 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
           if (tri_block[store.vt[v]] == kShared) store.vt[v] = static_cast<index_t>(t);
     // Slots: at most 2 new triangles per point except where an attachment closes ears (3); a
     // block that runs short defers the rest of its points.
-    std::vector<std::size_t> slot_begin(nb + 1);
+    std::vector<std::size_t> slot_begin(blocks + 1);
     slot_begin[0] = first_slot;
-    for (std::size_t b = 0; b < nb; ++b) {
+    for (std::size_t b = 0; b < blocks; ++b) {
       const std::size_t m = block_begin[b + 1] - block_begin[b];
       slot_begin[b + 1] = slot_begin[b] + 2 * m + m / 8 + 16;
     }
-    if (slot_begin[nb] >= std::size_t{invalid_index})
+    if (slot_begin[blocks] >= std::size_t{invalid_index})
       throw Error(ErrorCode::invalid_argument, "reinsert_points: too many triangles for 32-bit indices");
-    store.T.resize(slot_begin[nb], Triangle{invalid_index, invalid_index, invalid_index});
-    store.A.resize(slot_begin[nb], {invalid_index, invalid_index, invalid_index});
-    tri_block.resize(slot_begin[nb]);
-    for (std::size_t b = 0; b < nb; ++b)
+    store.T.resize(slot_begin[blocks], Triangle{invalid_index, invalid_index, invalid_index});
+    store.A.resize(slot_begin[blocks], {invalid_index, invalid_index, invalid_index});
+    tri_block.resize(slot_begin[blocks]);
+    for (std::size_t b = 0; b < blocks; ++b)
       std::fill(tri_block.begin() + static_cast<std::ptrdiff_t>(slot_begin[b]),
                 tri_block.begin() + static_cast<std::ptrdiff_t>(slot_begin[b + 1]), static_cast<std::uint16_t>(b));
 
-    std::vector<std::vector<index_t>> deferred(nb);
-    std::vector<ReinsertDiagnostics> block_diag(nb);
-    std::vector<std::array<std::size_t, 4>> block_counts(nb);
-    std::vector<std::vector<std::pair<index_t, int>>> block_border(nb);
-    std::vector<index_t> used_end(nb);
+    std::vector<std::vector<index_t>> deferred(blocks);
+    std::vector<ReinsertDiagnostics> block_diag(blocks);
+    std::vector<std::array<std::size_t, 4>> block_counts(blocks);
+    std::vector<std::vector<std::pair<index_t, int>>> block_border(blocks);
+    std::vector<index_t> used_end(blocks);
     tbb::enumerable_thread_specific<FlipMesh::SearchScratch> scratch;
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 1), [&](const tbb::blocked_range<std::size_t>& range) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 1), [&](const tbb::blocked_range<std::size_t>& range) {
       std::vector<index_t> stk;
       for (std::size_t b = range.begin(); b != range.end(); ++b) {
         FlipMesh w(store, options);
@@ -1385,7 +1385,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
       }
     });
     std::vector<std::uint8_t> is_left(n, 0);
-    for (std::size_t b = 0; b < nb; ++b) {
+    for (std::size_t b = 0; b < blocks; ++b) {
       add_counts(mesh.d, block_diag[b]);
       mesh.walk_failures += block_counts[b][0];
       mesh.attach_refusals += block_counts[b][1];
@@ -1400,14 +1400,14 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     std::vector<index_t> new_id(store.T.size(), invalid_index);
     index_t w = 0;
     for (std::size_t t = 0; t < first_slot; ++t) new_id[t] = w++;
-    for (std::size_t b = 0; b < nb; ++b)
+    for (std::size_t b = 0; b < blocks; ++b)
       for (std::size_t t = slot_begin[b]; t < used_end[b]; ++t) new_id[t] = w++;
     mesh.compact(new_id, w);
     // The edges between blocks that wanted a flip: Lawson flips there before the next points
     // are located across them (without: folds at the borders, 0 -> 3 on a 20k torus in 9 blocks).
     if (options.delaunay_passes) {
       std::vector<std::pair<index_t, int>> queue;
-      for (std::size_t b = nb; b-- > 0;)
+      for (std::size_t b = blocks; b-- > 0;)
         for (auto it = block_border[b].rbegin(); it != block_border[b].rend(); ++it) queue.emplace_back(new_id[it->first], it->second);
       mesh.flip_queue(queue);
     }
