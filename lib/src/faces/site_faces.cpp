@@ -9,7 +9,6 @@
 #include <numbers>
 #include <string>
 #include <unordered_map>
-#include <unordered_set>
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -26,6 +25,72 @@ using Vec3 = Eigen::Vector3d;
 inline std::uint64_t ekey(index_t a, index_t b) {
   return a < b ? (static_cast<std::uint64_t>(a) << 32) | b : (static_cast<std::uint64_t>(b) << 32) | a;
 }
+
+// Insert-only open-addressing table from 64-bit keys to a triangle id, for the mesh's edges and
+// its sorted corner triples. Why not std::unordered_*: the repair rounds re-index the whole site
+// mesh several times, and one heap node per entry made that indexing 60% of the stage (0.12 of
+// 0.2 s at 1e6 points, 47k triangles). Linear probing at load <= 1/2; never iterated, so its
+// layout cannot leak into the output.
+class KeyTable {
+ public:
+  void clear_for(std::size_t expected) {
+    std::size_t cap = 16;
+    while (cap < 2 * expected) cap *= 2;
+    keys_.assign(cap, kEmpty);
+    values_.assign(cap, invalid_index);
+    size_ = 0;
+    has_empty_key_ = false;
+    shift_ = 64;
+    for (std::size_t c = cap; c > 1; c >>= 1) --shift_;
+  }
+  /// Inserts (key, value) unless the key is present (the first value stays, like emplace).
+  void insert(std::uint64_t key, index_t value) {
+    if (key == kEmpty) {
+      if (!has_empty_key_) has_empty_key_ = true, empty_key_value_ = value;
+      return;
+    }
+    if (2 * (size_ + 1) > keys_.size()) grow();
+    std::size_t i = slot(key);
+    while (keys_[i] != kEmpty) {
+      if (keys_[i] == key) return;
+      i = (i + 1) & (keys_.size() - 1);
+    }
+    keys_[i] = key;
+    values_[i] = value;
+    ++size_;
+  }
+  /// The value stored with key, or invalid_index when absent.
+  [[nodiscard]] index_t find(std::uint64_t key) const noexcept {
+    if (key == kEmpty) return has_empty_key_ ? empty_key_value_ : invalid_index;
+    for (std::size_t i = slot(key);; i = (i + 1) & (keys_.size() - 1)) {
+      if (keys_[i] == key) return values_[i];
+      if (keys_[i] == kEmpty) return invalid_index;
+    }
+  }
+  [[nodiscard]] bool contains(std::uint64_t key) const noexcept { return find(key) != invalid_index; }
+
+ private:
+  static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};
+  [[nodiscard]] std::size_t slot(std::uint64_t key) const noexcept {
+    return static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ULL) >> shift_);  // Fibonacci hashing
+  }
+  void grow() {
+    std::vector<std::uint64_t> keys = std::move(keys_);
+    std::vector<index_t> values = std::move(values_);
+    const bool had = has_empty_key_;
+    const index_t had_value = empty_key_value_;
+    clear_for(keys.size());
+    for (std::size_t i = 0; i < keys.size(); ++i)
+      if (keys[i] != kEmpty) insert(keys[i], values[i]);
+    if (had) insert(kEmpty, had_value);
+  }
+  std::vector<std::uint64_t> keys_;
+  std::vector<index_t> values_;
+  std::size_t size_ = 0;
+  unsigned shift_ = 60;
+  bool has_empty_key_ = false;
+  index_t empty_key_value_ = invalid_index;
+};
 
 // Umbrella of every site, stored in the slots of the certified CSR (an umbrella never has more
 // entries than the site has certified neighbours).
@@ -59,8 +124,7 @@ double max_angle(const Vec3& a, const Vec3& b, const Vec3& c) {
 // Triangles must be positively oriented in the loop's Newell plane, must not re-create an existing
 // edge as a diagonal, and must not duplicate an existing triangle. Returns false when impossible.
 bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>& pos,
-                      const std::unordered_set<std::uint64_t>& edges,
-                      const std::unordered_set<std::uint64_t>& tri3, std::vector<Triangle>& out) {
+                      const KeyTable& edges, const KeyTable& tri3, std::vector<Triangle>& out) {
   const std::size_t m = loop.size();
   if (m < 3) return false;
   Vec3 nrm = Vec3::Zero();
@@ -70,7 +134,7 @@ bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>&
   const double inf = std::numeric_limits<double>::infinity();
   auto diag_ok = [&](std::size_t i, std::size_t j) {
     if (j == i + 1 || (i == 0 && j == m - 1)) return true;  // a loop edge
-    return edges.count(ekey(loop[i], loop[j])) == 0;
+    return !edges.contains(ekey(loop[i], loop[j]));
   };
   auto tri_cost = [&](std::size_t i, std::size_t k, std::size_t j) {
     const Vec3 &a = pos[loop[i]], &b = pos[loop[k]], &c = pos[loop[j]];
@@ -107,7 +171,7 @@ bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>&
   for (const Triangle& t : tris) {
     Triangle s = t;
     std::sort(s.begin(), s.end());
-    if (tri3.count((static_cast<std::uint64_t>(s[0]) << 42) ^ (static_cast<std::uint64_t>(s[1]) << 21) ^ s[2])) return false;
+    if (tri3.contains((static_cast<std::uint64_t>(s[0]) << 42) ^ (static_cast<std::uint64_t>(s[1]) << 21) ^ s[2])) return false;
   }
   out.insert(out.end(), tris.begin(), tris.end());
   return true;
@@ -430,19 +494,14 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
   }
   diag.consensus_triangles = tris.size();
 
-  std::unordered_set<std::uint64_t> edges, tri3;
-  std::unordered_map<std::uint64_t, index_t> edge_tri;  // edge -> one triangle on it
+  KeyTable edge_tri;  // edge -> one triangle on it (also the edge set of the fills' diagonal test)
+  KeyTable tri3;      // sorted corner triple -> a triangle with those corners
   auto index_mesh = [&]() {
-    edges.clear();
-    tri3.clear();
-    edge_tri.clear();
+    edge_tri.clear_for(3 * tris.size());
+    tri3.clear_for(tris.size());
     for (std::size_t t = 0; t < tris.size(); ++t) {
-      for (int e = 0; e < 3; ++e) {
-        const std::uint64_t k = ekey(tris[t][e], tris[t][(e + 1) % 3]);
-        edges.insert(k);
-        edge_tri.emplace(k, static_cast<index_t>(t));
-      }
-      tri3.insert(tkey(tris[t]));
+      for (int e = 0; e < 3; ++e) edge_tri.insert(ekey(tris[t][e], tris[t][(e + 1) % 3]), static_cast<index_t>(t));
+      tri3.insert(tkey(tris[t]), static_cast<index_t>(t));
     }
   };
   // Fills are checked against the BFS orientation of the mesh around them: the patch traverses
@@ -471,25 +530,21 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     int along = 0, against = 0;
     for (std::size_t i = 0; i < loop.size(); ++i) {
       const index_t a = loop[i], b = loop[(i + 1) % loop.size()];
-      const auto it = edge_tri.find(ekey(a, b));
-      if (it == edge_tri.end()) return;  // not a loop of mesh edges
-      (traverses(it->second, a, b) ? along : against) += 1;
+      const index_t on = edge_tri.find(ekey(a, b));
+      if (on == invalid_index) return;  // not a loop of mesh edges
+      (traverses(on, a, b) ? along : against) += 1;
     }
     if (along > 0 && against > 0) return;
     std::vector<Triangle> add;
-    if (!triangulate_loop(loop, pos, edges, tri3, add)) return;
+    if (!triangulate_loop(loop, pos, edge_tri, tri3, add)) return;
     ++diag.holes_filled;
     diag.fill_triangles += add.size();
     for (Triangle t : add) {
       if (along > 0) std::swap(t[1], t[2]);
       const index_t id = static_cast<index_t>(tris.size());
       tris.push_back(t);
-      for (int e = 0; e < 3; ++e) {
-        const std::uint64_t k = ekey(t[e], t[(e + 1) % 3]);
-        edges.insert(k);
-        edge_tri.emplace(k, id);
-      }
-      tri3.insert(tkey(t));
+      for (int e = 0; e < 3; ++e) edge_tri.insert(ekey(t[e], t[(e + 1) % 3]), id);
+      tri3.insert(tkey(t), id);
     }
   };
 
