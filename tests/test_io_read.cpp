@@ -561,6 +561,7 @@ TEST(ReadFromMemory, MatchesTheFileReaderAndNamesTheGivenName) {
                   "buffer-name: line 1");
   EXPECT_EQ(format_from_path("A.Obj"), PointCloudFormat::obj);
   EXPECT_EQ(format_from_path("dir.ply/file.pts"), PointCloudFormat::xyz);
+  EXPECT_EQ(format_from_path("cgal/oni.PWN"), PointCloudFormat::xyz);
   error_of([&] { format_from_path("dir.ply/noext"); }, ErrorCode::parse);
 }
 

@@ -18,7 +18,7 @@ struct InfoArgs {
 Subcommand register_info(CLI::App& app) {
   auto args = std::make_shared<InfoArgs>();
   CLI::App* sub = app.add_subcommand("info", "Describe a point cloud file (points, bounding box, properties)");
-  sub->add_option("INPUT", args->input, "Input point cloud (.ply .xyz .txt .pts .off .obj)")->required();
+  sub->add_option("INPUT", args->input, "Input point cloud (.ply .xyz .txt .pts .pwn .off .obj)")->required();
   add_shared_options(*sub, args->shared);
   return {sub, [args] {
             return run_command("info", args->shared, [&](RunReport& report) {

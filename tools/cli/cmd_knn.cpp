@@ -88,7 +88,7 @@ void write_knn(const std::string& path, const KnnResult& knn, const ReadResult& 
 Subcommand register_knn(CLI::App& app) {
   auto args = std::make_shared<KnnArgs>();
   CLI::App* sub = app.add_subcommand("knn", "Exact k nearest neighbours of every input point");
-  sub->add_option("INPUT", args->input, "Input point cloud (.ply .xyz .txt .pts .off .obj)")->required();
+  sub->add_option("INPUT", args->input, "Input point cloud (.ply .xyz .txt .pts .pwn .off .obj)")->required();
   sub->add_option("-k", args->k, "Neighbours per point")->check(CLI::Range(std::size_t{1}, std::size_t{1024}));
   sub->add_option("-o,--output", args->output,
                   "Output: .txt = text lines of 0-based neighbour indices, else binary (layout in the README)")

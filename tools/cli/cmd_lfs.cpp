@@ -21,7 +21,7 @@ struct LfsArgs {
 Subcommand register_lfs(CLI::App& app) {
   auto args = std::make_shared<LfsArgs>();
   CLI::App* sub = app.add_subcommand("lfs", "Estimate phi = eps * lfs per point (boundary-aware, Algorithm 2)");
-  sub->add_option("INPUT", args->input, "Input point cloud (.ply .xyz .txt .pts .off .obj)")->required();
+  sub->add_option("INPUT", args->input, "Input point cloud (.ply .xyz .txt .pts .pwn .off .obj)")->required();
   sub->add_option("-o,--output", args->output, "Output PLY with nx ny nz phi boundary per point")->required();
   sub->add_option("-k", args->k, "Neighbours per point for the tangent plane and the cell")->check(CLI::Range(std::size_t{3}, std::size_t{96}));
   sub->add_flag("--no-boundary-guard", args->no_guard, "Do not restrict cells of boundary points by H_s (ablation)");

@@ -421,7 +421,7 @@ Subcommand register_reconstruct(CLI::App& app) {
   auto args = std::make_shared<ReconstructArgs>();
   CLI::App* sub = app.add_subcommand("reconstruct", "Reconstruct a triangle mesh (with its boundary) from a point cloud");
   sub->add_option("INPUT", args->inputs,
-                  "Input point cloud(s) (.ply .xyz .txt .pts .off .obj); several: -o names a folder")
+                  "Input point cloud(s) (.ply .xyz .txt .pts .pwn .off .obj); several: -o names a folder")
       ->required();
   sub->add_option("-o,--output", args->output,
                   "Output mesh (.ply .off .obj); a folder (created if missing) for several inputs, an existing folder or "

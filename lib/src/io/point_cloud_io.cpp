@@ -23,11 +23,12 @@ std::string lower_extension(const std::string& path) {
 PointCloudFormat format_from_path(const std::string& path) {
   const std::string ext = detail::lower_extension(path);
   if (ext == "ply") return PointCloudFormat::ply;
-  if (ext == "xyz" || ext == "txt" || ext == "pts") return PointCloudFormat::xyz;
+  // .pwn: CGAL's "points with normals", the same six columns per line.
+  if (ext == "xyz" || ext == "txt" || ext == "pts" || ext == "pwn") return PointCloudFormat::xyz;
   if (ext == "off") return PointCloudFormat::off;
   if (ext == "obj") return PointCloudFormat::obj;
   detail::fail(ErrorCode::parse, path + ": unknown file extension '" + detail::shown(ext) +
-                                     "', expected .ply, .xyz, .txt, .pts, .off or .obj");
+                                     "', expected .ply, .xyz, .txt, .pts, .pwn, .off or .obj");
 }
 
 ReadResult read_point_cloud_from_memory(std::string_view bytes, const std::string& name, PointCloudFormat format,

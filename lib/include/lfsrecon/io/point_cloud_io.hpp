@@ -36,11 +36,11 @@ struct ReadResult {
 
 enum class PointCloudFormat { ply, xyz, off, obj };
 
-/// Format from the extension: .ply, .xyz/.txt/.pts, .off, .obj (case-insensitive).
+/// Format from the extension: .ply, .xyz/.txt/.pts/.pwn, .off, .obj (case-insensitive).
 /// Throws Error(parse) naming the path for any other extension.
 PointCloudFormat format_from_path(const std::string& path);
 
-/// Reads the vertices of a .ply, .xyz (also .txt/.pts), .off or .obj file.
+/// Reads the vertices of a .ply, .xyz (also .txt/.pts/.pwn), .off or .obj file.
 /// PLY: x/y/z of any scalar type are required, nx/ny/nz (float) are optional, every other scalar
 /// vertex property becomes a VertexProperty (its PLY type kept); list properties and other elements
 /// are skipped. XYZ: 3 columns (x y z) or 6 (x y z nx ny nz); other column counts keep x y z only; all
