@@ -60,60 +60,62 @@ SiteAdjacency site_adjacency(const CsrGraph& graph, std::span<const index_t> sit
       if (owner[v] != invalid_index) out.region_points[fill[local[owner[v]]]++] = static_cast<index_t>(v);
   }
 
-  // Per site: owners across the region's boundary, sorted and counted. Two passes (count, fill)
-  // so that the CSR is written in place without per-site heap allocation.
-  tbb::enumerable_thread_specific<std::vector<index_t>> scratch;
-  std::vector<std::uint64_t> row_size(m + 1, 0);
-  std::vector<std::uint64_t> witness_total(m, 0);
-  auto for_site = [&](std::size_t i, auto&& emit) {
-    std::vector<index_t>& buf = scratch.local();
-    buf.clear();
-    for (std::size_t r = out.region_offsets[i]; r < out.region_offsets[i + 1]; ++r) {
-      const index_t u = out.region_points[r];
-      for (const index_t v : graph.neighbours_of(u)) {
-        const index_t ov = owner[v];
-        if (ov == invalid_index || ov == owner[u]) continue;
-        buf.push_back(local[ov]);
-      }
-    }
-    std::sort(buf.begin(), buf.end());
-    std::size_t k = 0;
-    while (k < buf.size()) {
-      std::size_t e = k;
-      while (e < buf.size() && buf[e] == buf[k]) ++e;
-      emit(buf[k], static_cast<std::uint32_t>(e - k));
-      k = e;
-    }
-    return buf.size();
+  // Per site: owners across the region's boundary, sorted and counted. One pass over the regions'
+  // edges: each block of sites keeps its certified rows in its own buffer (indexed by block, so the
+  // result does not depend on the schedule), then the rows are copied into the CSR. (Two passes,
+  // count then fill, read every graph edge twice: 0.35 s of the stage at 1e6 points.)
+  constexpr std::size_t kBlock = 256;
+  const std::size_t blocks = (m + kBlock - 1) / kBlock;
+  struct BlockRows {
+    std::vector<index_t> neighbours;      // certified neighbours of the block's sites, row after row
+    std::vector<std::uint32_t> witnesses;
   };
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 64), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i < r.end(); ++i) {
-      std::uint64_t cnt = 0, pairs = 0;
-      witness_total[i] = for_site(i, [&](index_t, std::uint32_t w) {
-        ++pairs;
-        cnt += w >= options.w_min;
-      });
-      row_size[i + 1] = cnt;
-      (void)pairs;
+  std::vector<BlockRows> block_rows(blocks);
+  std::vector<std::uint64_t> row_size(m + 1, 0);
+  std::vector<std::uint64_t> witness_total(m, 0), witnessed(m, 0);
+  tbb::enumerable_thread_specific<std::vector<index_t>> scratch;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    std::vector<index_t>& buf = scratch.local();
+    for (std::size_t b = r.begin(); b < r.end(); ++b) {
+      BlockRows& rows = block_rows[b];
+      for (std::size_t i = b * kBlock; i < std::min(m, (b + 1) * kBlock); ++i) {
+        buf.clear();
+        for (std::size_t q = out.region_offsets[i]; q < out.region_offsets[i + 1]; ++q) {
+          const index_t u = out.region_points[q];
+          for (const index_t v : graph.neighbours_of(u)) {
+            const index_t ov = owner[v];
+            if (ov == invalid_index || ov == owner[u]) continue;
+            buf.push_back(local[ov]);
+          }
+        }
+        std::sort(buf.begin(), buf.end());
+        std::uint64_t certified = 0, pairs = 0;
+        for (std::size_t k = 0; k < buf.size();) {
+          std::size_t e = k;
+          while (e < buf.size() && buf[e] == buf[k]) ++e;
+          ++pairs;
+          if (e - k >= options.w_min) {
+            rows.neighbours.push_back(buf[k]);
+            rows.witnesses.push_back(static_cast<std::uint32_t>(e - k));
+            ++certified;
+          }
+          k = e;
+        }
+        row_size[i + 1] = certified;
+        witness_total[i] = buf.size();
+        witnessed[i] = pairs;
+      }
     }
   });
   out.graph.offsets.assign(m + 1, 0);
   for (std::size_t i = 0; i < m; ++i) out.graph.offsets[i + 1] = out.graph.offsets[i] + row_size[i + 1];
   out.graph.neighbours.resize(out.graph.offsets[m]);
   out.witnesses.resize(out.graph.offsets[m]);
-  std::vector<std::uint64_t> witnessed(m, 0);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 64), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i < r.end(); ++i) {
-      std::uint64_t pos = out.graph.offsets[i];
-      std::uint64_t pairs = 0;
-      for_site(i, [&](index_t j, std::uint32_t w) {
-        ++pairs;
-        if (w < options.w_min) return;
-        out.graph.neighbours[pos] = j;
-        out.witnesses[pos] = w;
-        ++pos;
-      });
-      witnessed[i] = pairs;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 16), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t b = r.begin(); b < r.end(); ++b) {
+      const std::size_t at = out.graph.offsets[b * kBlock];
+      std::copy(block_rows[b].neighbours.begin(), block_rows[b].neighbours.end(), out.graph.neighbours.begin() + static_cast<std::ptrdiff_t>(at));
+      std::copy(block_rows[b].witnesses.begin(), block_rows[b].witnesses.end(), out.witnesses.begin() + static_cast<std::ptrdiff_t>(at));
     }
   });
   auto& d = out.diagnostics;
