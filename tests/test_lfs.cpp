@@ -18,6 +18,8 @@
 #include "lfsrecon/knn/knn.hpp"
 #include "lfsrecon/lfs/estimate_lfs.hpp"
 
+#include <array>
+
 #if __has_include("lfsrecon/sample/surface_sample.hpp")
 #include "lfsrecon/sample/surface_sample.hpp"
 #define LFSRECON_HAVE_SAMPLERS 1
@@ -218,6 +220,12 @@ TEST(EstimateLfs, RejectsBadArguments) {
   o = {};
   o.max_gap_degrees = 0;
   EXPECT_THROW(estimate_lfs(v, knn, o), Error);
+  o = {};
+  o.layer_phi_factor = -1;
+  EXPECT_THROW(estimate_lfs(v, knn, o), Error);
+  o = {};
+  o.layer_max_angle_degrees = 90;
+  EXPECT_THROW(estimate_lfs(v, knn, o), Error);
   const PointView shorter(l.xyz.data(), l.xyz.size() / 3 - 1);
   EXPECT_THROW(estimate_lfs(shorter, knn, {}), Error);
 }
@@ -282,6 +290,135 @@ TEST(EstimateLfs, FrontEstimatesAgreeOnTheFrontAndOnlyMoveTheFlag) {
 
 // φ is covariant under scaling and invariant under translation: all geometry is computed from
 // offsets relative to s, so only input rounding differs.
+// ---------------------------------------------------------------------------------------------
+// Second-layer guard (LfsOptions::layer_guard, issue 7)
+
+// Jittered hexagonal lattice of spacing h on [-1, 1]^2 in parameters (u, v); param[i] = u.
+struct Sheet {
+  std::vector<double> xyz, u;
+};
+template <typename F>
+Sheet hex_sheet(double h, unsigned seed, F&& f) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jit(-0.15 * h, 0.15 * h);
+  Sheet s;
+  const double dv = h * std::sqrt(3.0) / 2;
+  for (int j = 0; j * dv <= 2.0; ++j)
+    for (int i = 0; i * h <= 2.0; ++i) {
+      const double u = -1 + (i + 0.5 * (j & 1)) * h + jit(rng), v = -1 + j * dv + jit(rng);
+      if (u < -1 || u > 1 || v < -1 || v > 1) continue;
+      const std::array<double, 3> p = f(u, v);
+      s.xyz.insert(s.xyz.end(), p.begin(), p.end());
+      s.u.push_back(u);
+    }
+  return s;
+}
+
+// A sheet folded to a dihedral angle of 10°: the half u > 0 lies back over the half u < 0, at
+// distance |u| sin 10° from its plane.
+Sheet folded_sheet(double h) {
+  const double a = 170.0 * kPi / 180.0;
+  return hex_sheet(h, 31, [a](double u, double v) {
+    return u <= 0 ? std::array<double, 3>{u, v, 0} : std::array<double, 3>{u * std::cos(a), v, u * std::sin(a)};
+  });
+}
+
+TEST(EstimateLfs, SecondLayerOfATenDegreeFoldBoundsPhiOrDropsTheSample) {
+  const double h = 0.025;
+  const Sheet s = folded_sheet(h);
+  const PointView v(s.xyz.data(), s.u.size());
+  const KnnResult knn = knn_of(s.xyz);
+  LfsOptions on;
+  on.layer_guard = true;
+  const LfsResult a = estimate_lfs(v, knn, on), b = estimate_lfs(v, knn, {});
+  EXPECT_EQ(b.diagnostics.second_layer_clamped + b.diagnostics.second_layer_dropped, 0u);
+  std::size_t lowered = 0, dropped = 0, far_changed = 0, zone = 0, zone_detected = 0;
+  for (std::size_t i = 0; i < s.u.size(); ++i) {
+    const double layer = std::fabs(s.u[i]) * std::sin(10.0 * kPi / 180.0);  // distance to the other half
+    if (std::fabs(s.u[i]) > 12 * h) far_changed += std::memcmp(&a.phi[i], &b.phi[i], sizeof(double)) != 0;
+    if (std::isnan(a.phi[i])) {
+      ++dropped;
+      EXPECT_EQ(a.status[i], CellStatus::degenerate);
+      EXPECT_LT(layer, 1.5 * h) << "dropped although the layers are resolvable, u = " << s.u[i] / h << " h";
+    } else if (a.phi[i] < b.phi[i]) {
+      ++lowered;
+      // c φ stays below the distance to the other layer (c = 2.5), with 10% for the plane fit.
+      EXPECT_LE(2.5 * a.phi[i], 1.1 * layer) << "u = " << s.u[i] / h << " h";
+    }
+    if (std::fabs(s.u[i]) >= 3 * h && std::fabs(s.u[i]) < 6 * h && std::fabs(v.coord(i, 1)) < 0.9) {
+      ++zone;
+      zone_detected += std::isnan(a.phi[i]) || a.phi[i] < b.phi[i];
+    }
+  }
+  EXPECT_EQ(lowered, a.diagnostics.second_layer_clamped);
+  EXPECT_EQ(dropped, a.diagnostics.second_layer_dropped);
+  EXPECT_EQ(far_changed, 0u) << "φ changed where the halves are more than c·φ apart";
+  // Between 3 h and 6 h from the fold (halves 0.5 h - 1 h apart) almost every sample sees the other half.
+  EXPECT_GE(static_cast<double>(zone_detected), 0.9 * static_cast<double>(zone)) << zone_detected << " of " << zone;
+  for (int threads : {1, 2, 8}) {
+    LfsOptions o = on;
+    o.grain = 64;
+    const LfsResult r = run_with_threads(threads, [&] { return estimate_lfs(v, knn, o); });
+    ASSERT_EQ(std::memcmp(r.phi.data(), a.phi.data(), a.phi.size() * sizeof(double)), 0) << threads;
+    ASSERT_EQ(r.status, a.status);
+  }
+}
+
+// Two parallel sheets: 0.5 h apart (thinner than the spacing: left alone, they merge downstream as
+// before) and 1.2 h apart (resolvable: where the other sheet is found, φ is bounded so that the
+// graph's balls do not reach it; measured: about half the interior samples, the others see fewer
+// than 3 samples of the other sheet or a nearest own-sheet neighbour farther than the gap).
+TEST(EstimateLfs, ParallelSecondLayerBoundsPhiOnlyWhenResolvable) {
+  const double h = 0.03;
+  for (const double gap : {0.5, 1.2}) {
+    Sheet s = hex_sheet(h, 23, [](double u, double v) { return std::array<double, 3>{u, v, 0}; });
+    const Sheet t = hex_sheet(h, 29, [&](double u, double v) { return std::array<double, 3>{u, v, gap * h}; });
+    s.xyz.insert(s.xyz.end(), t.xyz.begin(), t.xyz.end());
+    s.u.insert(s.u.end(), t.u.begin(), t.u.end());
+    const PointView v(s.xyz.data(), s.u.size());
+    const KnnResult knn = knn_of(s.xyz);
+    LfsOptions on;
+    on.layer_guard = true;
+    const LfsResult a = estimate_lfs(v, knn, on), b = estimate_lfs(v, knn, {});
+    EXPECT_LE(a.diagnostics.second_layer_dropped, s.u.size() / 200) << gap;  // rim samples at most
+    if (gap < 1) {
+      EXPECT_EQ(std::memcmp(a.phi.data(), b.phi.data(), a.phi.size() * sizeof(double)), 0);
+      continue;
+    }
+    std::size_t interior = 0, lowered = 0;
+    for (std::size_t i = 0; i < s.u.size(); ++i) {
+      if (std::isnan(a.phi[i])) continue;
+      EXPECT_LE(a.phi[i], b.phi[i]);
+      if (a.phi[i] < b.phi[i]) {
+        EXPECT_LE(2.5 * a.phi[i], 1.1 * gap * h);
+      }
+      if (std::fabs(v.coord(i, 0)) > 0.9 || std::fabs(v.coord(i, 1)) > 0.9) continue;
+      ++interior;
+      lowered += a.phi[i] < b.phi[i];
+    }
+    EXPECT_GE(static_cast<double>(lowered), 0.3 * static_cast<double>(interior)) << lowered << " of " << interior;
+  }
+}
+
+// Smooth and noisy single sheets show no second layer: Gaussian noise of 0.1 and 0.2 spacings along
+// the normal of a flat hexagonal sheet (heights are one cluster, not two planar layers), and the
+// curved jittered cap.
+TEST(EstimateLfs, NoSecondLayerOnNoisyOrCurvedSheets) {
+  const double h = 0.02;
+  LfsOptions guard_on;
+  guard_on.layer_guard = true;
+  for (const double sigma : {0.1, 0.2}) {
+    std::mt19937_64 rng(7);
+    std::normal_distribution<double> noise(0.0, sigma * h);
+    Sheet s = hex_sheet(h, 41, [&](double u, double v) { return std::array<double, 3>{u, v, noise(rng)}; });
+    const LfsResult a = lfs_of(s.xyz, guard_on);
+    const std::size_t n = s.u.size();
+    EXPECT_LE(a.diagnostics.second_layer_clamped + a.diagnostics.second_layer_dropped, n / 1000) << sigma;
+  }
+  const LfsResult c = lfs_of(jittered_cap(0.02, 1.0, 5), guard_on);
+  EXPECT_EQ(c.diagnostics.second_layer_clamped + c.diagnostics.second_layer_dropped, 0u);
+}
+
 TEST(EstimateLfs, ScaleAndTranslationInvariance) {
   const std::vector<double> xyz = jittered_cap(0.02, 1.0, 7);
   const LfsResult ref = lfs_of(xyz);

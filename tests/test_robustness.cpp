@@ -695,16 +695,53 @@ void expect_creased_disk(double dihedral) {
 
 TEST(Robustness, Crease90DegreesIsADisk) { expect_creased_disk(90.0); }
 
-// FAILS (measured 2026-12-13 23:35; 7411 points, spacing h = 0.025; the cleaning removes nothing):
-// manifold, one boundary loop, one component, but chi = -1 instead of 1 (one handle); hops_used 2,
-// 480 sites, 828 site triangles, no unfilled hole. Mechanism: the two halves are 2 u sin 5° =
-// 0.17 u apart at distance u from the fold - under one spacing for u < 5.7 h - while φ stays at its
-// flat-sheet value (median 0.58-0.68 h at every u; the lfs there is 0.087 u), so the graph's balls
-// (c φ = 1.6 h) join the halves out to u ~ 9 h: 2377 triangles of the mesh have vertices on both
-// halves, at up to 16 h from the fold (counts per h from the fold 137, 306, 265, ... 140 at 9 h,
-// 54 at 10 h, then <= 22). Where the joined zone ends the two halves split off it, which no disk
-// can do: the handle. At 90° the same count is 252 triangles, all within 5 h. (20°: chi 0 and 2
-// loops, joined out to 5 h.) Stages: lfs / graph (φ does not see the wedge), not clean.
+// FAILS (measured 2026-12-13 23:35, before the φ stage's second-layer guard; 7411 points, spacing
+// h = 0.025): manifold, one loop, one component, but chi = -1 (a handle). The two halves are
+// 0.17 u apart at distance u from the fold while φ kept its flat-sheet value (the restricted cell
+// does not see a sheet lying along the normal), so the graph's balls (c φ = 1.6 h) joined the halves
+// out to u ~ 9 h and where the joined zone ended the halves split off it: a handle. With the guard
+// (LfsOptions::layer_guard, off by default because it also fires on real scans; measured 2026-12-14
+// 03:08) it still fails, but honestly: the fold zone is left out
+// (Crease10DegreesLeavesTheFoldOutWithoutAHandle below). With the default options the handle remains. A disk needs the fold resolved,
+// which this sampling cannot do within ~6 h of the fold (halves < 1 spacing apart).
 TEST(Robustness, DISABLED_Crease10DegreesIsADisk) { expect_creased_disk(10.0); }
+
+// The acceptable outcome on a fold the sampling cannot resolve (issue 7): a manifold with more
+// boundary - every component a sphere with holes, i.e. no handle: chi = 2 components - loops - with
+// the left-out samples counted in the diagnostics, and the halves intact away from the fold.
+// Measured 2026-12-14 03:08 (7411 points): 10°: 889 samples dropped (second_layer_dropped, all
+// degenerate), 601 with φ bounded; the two halves are two disks (3158 and 3169 vertices), plus 14
+// small pieces of the fold strip; chi 21, 11 loops, 16 components. 20°: 286 dropped, 200 bounded;
+// the halves form one annulus (7157 vertices: joined near the fold's two ends, where the rim leaves
+// too few neighbours to see the other layer, the fold's middle left out) plus 4 tiny closed pieces;
+// chi 8, 2 loops, 5 components. Before the guard: 10° chi -1 with 1 component and 1 loop, 20° chi 0
+// with 1 component and 2 loops - a handle each, so both tests failed.
+void expect_fold_left_out_without_a_handle(double dihedral) {
+  const Pts p = creased_sheet(dihedral, 0.025);
+  lfsrecon::ReconstructOptions guard_on;  // off by default (see LfsOptions::layer_guard)
+  guard_on.lfs.layer_guard = true;
+  const Outcome x = run(p, guard_on);
+  expect_valid(x, p.view());
+  EXPECT_EQ(x.t.euler_characteristic, 2 * static_cast<std::int64_t>(x.t.components) - static_cast<std::int64_t>(x.t.boundary_loops))
+      << "a handle: " << describe(x);
+  EXPECT_GT(x.r.diagnostics.lfs.second_layer_dropped, 0u);
+  EXPECT_EQ(x.r.diagnostics.degenerate, x.r.diagnostics.lfs.degenerate);
+  EXPECT_GE(x.r.diagnostics.lfs.degenerate, x.r.diagnostics.lfs.second_layer_dropped);
+  // Far from the fold (more than 12 spacings, where the halves are > 2 spacings apart even at 10°)
+  // the mesh is intact: those samples are all used.
+  std::size_t far = 0, far_used = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const Vec3 q = p.p(i);
+    const double u = q.z() > 1e-12 ? std::hypot(q.x(), q.z()) : -q.x();  // distance from the fold
+    if (u > 12 * 0.025) {
+      ++far;
+      far_used += x.used[i];
+    }
+  }
+  EXPECT_GE(static_cast<double>(far_used), 0.99 * static_cast<double>(far)) << far_used << " of " << far;
+}
+
+TEST(Robustness, Crease10DegreesLeavesTheFoldOutWithoutAHandle) { expect_fold_left_out_without_a_handle(10.0); }
+TEST(Robustness, Crease20DegreesLeavesTheFoldOutWithoutAHandle) { expect_fold_left_out_without_a_handle(20.0); }
 
 }  // namespace

@@ -59,7 +59,8 @@ Subcommand register_lfs(CLI::App& app) {
               report.fields()["diagnostics"] = {
                   {"ok", d.ok}, {"cut_by_hs", d.cut_by_hs}, {"degenerate", d.degenerate}, {"boundary", d.boundary},
                   {"failed_lemma5", d.failed_lemma5}, {"unbounded", d.unbounded}, {"unbounded_after_hs", d.unbounded_after_hs},
-                  {"uncertified", d.uncertified}, {"pca_fallback", d.pca_fallback}, {"invalid_clips", d.invalid_clips}};
+                  {"uncertified", d.uncertified}, {"pca_fallback", d.pca_fallback}, {"invalid_clips", d.invalid_clips},
+                  {"second_layer_clamped", d.second_layer_clamped}, {"second_layer_dropped", d.second_layer_dropped}};
               double sum = 0;
               std::size_t finite = 0;
               for (double p : lfs.phi)

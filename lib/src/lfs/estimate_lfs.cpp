@@ -37,6 +37,31 @@
 // the nearest failing chord with the support distance across it (blended_front): against the sample
 // truth (distance to ∂Γ < spacing) it met precision and recall >= 0.95 on 19 of 20 shape/seed pairs
 // (chord alone, band 0.8: 9 of 20); the rest is the random empty band beyond the sample front.
+//
+// Second layer (issue 7; LfsOptions::layer_guard). A second sheet closer than c·φ - a fold of 10°,
+// a plate - lies almost along s's normal: the bisector of s and a sample q straight above it is
+// nearly parallel to the tangent plane and clips Vor(s) ∩ T̃_s barely or not at all, so φ keeps its
+// one-sheet value and the graph joins the sheets; on the 10° fold that made a handle where the
+// joined zone ended. The 3D Voronoi cell does see the other sheet (its extent along the normal is
+// about half the layer distance d, and lfs <= d/2). We test for it from the neighbours' heights
+// over the PCA plane: split at the widest height gap, fit a plane to s's side, and accept a second
+// layer only when every sample of the other side lies clearly off that plane (layer_separation
+// times the largest residual, and layer_gap own-layer spacings: Gaussian noise of 0.2 spacings
+// passes neither, since its heights are not two planar clusters) and the two planes are within
+// layer_max_angle_degrees of parallel (a 90° crease is two planes too, but not layers). Then:
+// d large enough to separate (>= layer_drop spacings) -> φ <= layer_phi_factor·d, so c·φ < d and
+// the layers stay apart in the graph; closer and diverging (a fold the sampling cannot resolve) ->
+// s is dropped as degenerate, i.e. left out with more boundary and counted, rather than joined
+// into a handle; closer and parallel (a plate thinner than the spacing) -> unchanged, the layers
+// merge into one sheet as before. The prefilter (range of heights below layer_gap nearest-
+// neighbour distances) ends the test after one pass over k heights on smooth surfaces.
+// Within ~0.35 spacings of each other (next to the fold line) the layers cannot be told
+// apart by height; those samples keep their φ and their balls would bridge the dropped zone (a
+// dropped sample still gets edges from its neighbours' balls, reconstruct.cpp's rule for φ = 0),
+// joining the halves again. So the dropped set is grown afterwards, layer_grow_passes times, into
+// samples with no second layer of their own that have >= layer_grow_neighbours dropped kNN
+// neighbours; samples that found a second layer (bounded φ) stop the growth, so it stays in the
+// fold zone. Costs nothing when nothing was dropped.
 #include "lfsrecon/lfs/estimate_lfs.hpp"
 
 #include <Eigen/Dense>
@@ -47,6 +72,7 @@
 #include <string>
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
 
@@ -61,6 +87,7 @@ using detail::HalfPlane;
 constexpr double kPi = 3.14159265358979323846;
 /// Pseudo-angle sectors of the fast Lemma-5 test (12 per quadrant, at most 7.6° wide).
 constexpr int kSectors = 48;
+constexpr int kMinLayer = 3;
 
 // Per-point diagnostic bits, reduced after the parallel loop.
 enum : std::uint8_t {
@@ -70,6 +97,8 @@ enum : std::uint8_t {
   kUncertified = 8,
   kPcaFallback = 16,
   kInvalidClip = 32,
+  kLayerClamped = 64,
+  kLayerDropped = 128,
 };
 
 struct Params {
@@ -84,6 +113,13 @@ struct Params {
   bool early_exit;
   double band;
   FrontEstimate front_mode;
+  bool layer_guard;
+  double layer_gap;
+  double layer_phi;
+  double layer_drop;
+  double layer_sep;
+  double layer_max_slope2;
+  double layer_div_slope2;
   int sector_reach[kSectors];  // largest d with extent(sectors i..i+d) < threshold (fast test)
 };
 
@@ -108,6 +144,7 @@ struct PointResult {
   std::uint8_t bits;
   std::uint8_t processed;
   double front;
+  std::uint8_t layer;  // second layer: 0 none, 1 dropped, 2 found (φ bounded or left)
 };
 
 void count(const PointResult& r, LfsDiagnostics& dg) noexcept {
@@ -121,6 +158,8 @@ void count(const PointResult& r, LfsDiagnostics& dg) noexcept {
   dg.uncertified += (r.bits & kUncertified) != 0 && r.status != CellStatus::degenerate;
   dg.pca_fallback += (r.bits & kPcaFallback) != 0;
   dg.invalid_clips += (r.bits & kInvalidClip) != 0;
+  dg.second_layer_clamped += (r.bits & kLayerClamped) != 0;
+  dg.second_layer_dropped += (r.bits & kLayerDropped) != 0;
   dg.neighbours_processed += r.processed;
 }
 
@@ -135,6 +174,8 @@ void merge(const LfsDiagnostics& from, LfsDiagnostics& into) noexcept {
   into.uncertified += from.uncertified;
   into.pca_fallback += from.pca_fallback;
   into.invalid_clips += from.invalid_clips;
+  into.second_layer_clamped += from.second_layer_clamped;
+  into.second_layer_dropped += from.second_layer_dropped;
   into.neighbours_processed += from.neighbours_processed;
 }
 
@@ -153,7 +194,7 @@ class PointWorker {
 
   PointResult run(std::size_t i) noexcept {
     PointResult r{std::numeric_limits<double>::quiet_NaN(), {0, 0, 0}, 0, CellStatus::degenerate, 0, 0,
-                  std::numeric_limits<double>::quiet_NaN()};
+                  std::numeric_limits<double>::quiet_NaN(), 0};
     double sp[3];
     load(i, sp);
     const double sx = sp[0], sy = sp[1], sz = sp[2];
@@ -232,6 +273,18 @@ class PointWorker {
       planes_[j].ax = q_[j][0] * u(0) + q_[j][1] * u(1) + q_[j][2] * u(2);
       planes_[j].ay = q_[j][0] * v(0) + q_[j][1] * v(1) + q_[j][2] * v(2);
       planes_[j].b = 0.5 * d2_[j];
+      z_[j] = q_[j][0] * n(0) + q_[j][1] * n(1) + q_[j][2] * n(2);
+    }
+    double layer = p_.layer_guard ? second_layer() : std::numeric_limits<double>::infinity();
+    if (layer < std::numeric_limits<double>::infinity()) r.layer = 2;
+    if (layer < std::numeric_limits<double>::infinity() && layer < p_.layer_drop * layer_spacing_) {
+      if (layer_diverging_) {
+        r.bits |= kLayerDropped;
+        r.layer = 1;
+        r.status = CellStatus::degenerate;
+        return r;
+      }
+      layer = std::numeric_limits<double>::infinity();  // parallel and unresolvable: one sheet
     }
 
     const double box = 4.0 * std::sqrt(d2_[m - 1]);
@@ -261,6 +314,7 @@ class PointWorker {
       if (unbounded) r.bits |= kUnboundedAfterHs;
       r.phi = std::sqrt(cell_.max_radius2());
       r.status = CellStatus::ok;
+      bound_by_layer(layer, r);
       return r;
     }
     for (int a = 1; a < nt; ++a) {  // insertion sort by pseudo-angle, index as tie-break
@@ -320,10 +374,130 @@ class PointWorker {
     }
     r.phi = std::sqrt(cell_.max_radius2());
     r.status = cut ? CellStatus::cut_by_hs : CellStatus::ok;
+    bound_by_layer(layer, r);
     return r;
   }
 
  private:
+  void bound_by_layer(double layer, PointResult& r) const noexcept {
+    if (layer * p_.layer_phi < r.phi) {
+      r.phi = layer * p_.layer_phi;
+      r.bits |= kLayerClamped;
+    }
+  }
+
+  // Least-squares plane w = c0 + c1 x + c2 y through the cnt points (x, y, w); false when the
+  // points are (nearly) collinear in (x, y).
+  static bool fit_plane(const double* x, const double* y, const double* w, int cnt, double c[3]) noexcept {
+    double sx = 0, sy = 0, sw = 0;
+    for (int a = 0; a < cnt; ++a) {
+      sx += x[a];
+      sy += y[a];
+      sw += w[a];
+    }
+    const double inv = 1.0 / cnt;
+    const double mx = sx * inv, my = sy * inv, mw = sw * inv;
+    double xx = 0, xy = 0, yy = 0, xw = 0, yw = 0;
+    for (int a = 0; a < cnt; ++a) {
+      const double dx = x[a] - mx, dy = y[a] - my, dw = w[a] - mw;
+      xx += dx * dx;
+      xy += dx * dy;
+      yy += dy * dy;
+      xw += dx * dw;
+      yw += dy * dw;
+    }
+    const double det = xx * yy - xy * xy;
+    if (!(det > 1e-9 * (xx + yy) * (xx + yy))) return false;
+    c[1] = (xw * yy - yw * xy) / det;
+    c[2] = (yw * xx - xw * xy) / det;
+    c[0] = mw - c[1] * mx - c[2] * my;
+    return true;
+  }
+
+  // Second-layer test (see the file comment): the distance along the normal from s to a second
+  // layer of samples in its neighbourhood, +inf if there is none. Sets layer_spacing_ (nearest
+  // neighbour on s's own layer) and layer_diverging_ (the layers are not parallel).
+  double second_layer() noexcept {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    const int m = m_;
+    double zmin = 0, zmax = 0;
+    for (int j = 0; j < m; ++j) {
+      zmin = std::min(zmin, z_[j]);
+      zmax = std::max(zmax, z_[j]);
+    }
+    // Cheap exit for (almost) every sample of a smooth surface: the heights cannot hold a gap of
+    // layer_gap own-layer spacings (>= the nearest-neighbour distance).
+    const double nn2 = nearest_d2();
+    if ((zmax - zmin) * (zmax - zmin) < p_.layer_gap * p_.layer_gap * nn2) return inf;
+    // s and its neighbours sorted by height (s = slot m, height 0); split at the widest height gap
+    // that leaves kMinLayer samples on either side.
+    z_[m] = 0.0;
+    planes_[m].ax = 0;
+    planes_[m].ay = 0;
+    int cnt = 0;
+    for (int j = 0; j <= m; ++j) {
+      int b = cnt - 1;
+      while (b >= 0 && z_[zorder_[b]] > z_[j]) {
+        zorder_[b + 1] = zorder_[b];
+        --b;
+      }
+      zorder_[b + 1] = j;
+      ++cnt;
+    }
+    double best = -1;
+    int at = -1;
+    for (int a = kMinLayer - 1; a + kMinLayer < cnt; ++a) {
+      const double g = z_[zorder_[a + 1]] - z_[zorder_[a]];
+      if (g > best) {
+        best = g;
+        at = a;
+      }
+    }
+    if (at < 0) return inf;
+    const bool s_low = z_[zorder_[at]] >= 0.0;
+    const int lo = s_low ? 0 : at + 1, hi = s_low ? at + 1 : cnt;
+    const int olo = s_low ? at + 1 : 0, ohi = s_low ? cnt : at + 1;
+    if (hi - lo < kMinLayer + 1) return inf;
+    double sp2 = inf;
+    int ns = 0;
+    for (int a = lo; a < hi; ++a) {
+      const int j = zorder_[a];
+      if (j < m && d2_[j] > 0) sp2 = std::min(sp2, d2_[j]);
+      fx_[ns] = planes_[j].ax;
+      fy_[ns] = planes_[j].ay;
+      fw_[ns] = z_[j];
+      ++ns;
+    }
+    if (!(sp2 < inf)) return inf;
+    // s's layer: a plane through its side; the other side measured from that plane.
+    double cs[3];
+    if (!fit_plane(fx_, fy_, fw_, ns, cs)) return inf;
+    double res = 0;
+    for (int a = 0; a < ns; ++a) res = std::max(res, std::fabs(fw_[a] - cs[0] - cs[1] * fx_[a] - cs[2] * fy_[a]));
+    int no = 0;
+    double wmin = inf;
+    for (int a = olo; a < ohi; ++a) {
+      const int j = zorder_[a];
+      fx_[no] = planes_[j].ax;
+      fy_[no] = planes_[j].ay;
+      fw_[no] = z_[j] - cs[0] - cs[1] * fx_[no] - cs[2] * fy_[no];
+      wmin = std::min(wmin, std::fabs(fw_[no]));
+      ++no;
+    }
+    // Separated layers: every sample of the other side lies farther from s's plane than the
+    // largest residual of s's side by a wide margin, and at least layer_gap spacings.
+    if (wmin < p_.layer_sep * res || wmin * wmin < p_.layer_gap * p_.layer_gap * sp2) return inf;
+    // The other layer as a plane over s's tangent plane: its height at s is the layer distance,
+    // its slope the angle between the layers.
+    double co[3];
+    if (!fit_plane(fx_, fy_, fw_, no, co)) return inf;
+    const double slope2 = co[1] * co[1] + co[2] * co[2];
+    if (slope2 > p_.layer_max_slope2) return inf;  // a crease, not a second layer
+    layer_spacing_ = std::sqrt(sp2);
+    layer_diverging_ = slope2 > p_.layer_div_slope2;
+    return std::fabs(co[0] - cs[0]);
+  }
+
   // Fast sufficient test for Lemma 5 without sorting: mark the pseudo-angle sectors hit by the test
   // directions; if from every hit sector the next hit sector lies within reach (the angular extent
   // from the start of the one to the end of the other is below the threshold), no gap between
@@ -482,6 +656,11 @@ class PointWorker {
   int gap_from_[kMaxCellNeighbours + 1];
   int gap_to_[kMaxCellNeighbours + 1];
   bool gap_reflex_[kMaxCellNeighbours + 1];
+  double z_[kMaxCellNeighbours + 1];
+  int zorder_[kMaxCellNeighbours + 1];
+  double fx_[kMaxCellNeighbours + 1], fy_[kMaxCellNeighbours + 1], fw_[kMaxCellNeighbours + 1];
+  double layer_spacing_ = 0;
+  bool layer_diverging_ = false;
   int m_ = 0;
 };
 
@@ -504,6 +683,12 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
   if (!(options.test_radius_factor >= 0) || !(options.hs_offset >= 0))
     throw Error(ErrorCode::invalid_argument, "estimate_lfs: test_radius_factor and hs_offset must be >= 0");
 
+  if (!(options.layer_gap >= 0) || !(options.layer_separation >= 0) || !(options.layer_phi_factor >= 0) ||
+      !(options.layer_drop >= 0) || !(options.layer_max_angle_degrees >= 0 && options.layer_max_angle_degrees < 90) ||
+      !(options.layer_diverging_degrees >= 0 && options.layer_diverging_degrees < 90))
+    throw Error(ErrorCode::invalid_argument,
+                "estimate_lfs: layer_* options must be >= 0 and the layer angles in [0, 90) degrees");
+
   Params p{};
   p.k = k;
   p.guard = options.boundary_guard;
@@ -516,6 +701,13 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
   p.early_exit = options.early_exit;
   p.band = options.boundary_band;
   p.front_mode = options.front_estimate;
+  p.layer_guard = options.layer_guard;
+  p.layer_gap = options.layer_gap;
+  p.layer_phi = options.layer_phi_factor;
+  p.layer_drop = options.layer_drop;
+  p.layer_sep = options.layer_separation;
+  p.layer_max_slope2 = std::pow(std::tan(options.layer_max_angle_degrees * kPi / 180.0), 2);
+  p.layer_div_slope2 = std::pow(std::tan(options.layer_diverging_degrees * kPi / 180.0), 2);
   for (int i = 0; i < kSectors; ++i) {
     // Extent of sectors i..i+d = angle(end of i+d) - angle(start of i); 1e-6° covers the rounding
     // of the pseudo-angle at sector borders.
@@ -541,6 +733,7 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
 
   // Diagnostics are integer counts, reduced per block: sums are exact, so any split and join order
   // gives the same totals.
+  std::vector<std::uint8_t> mark(p.layer_guard ? n : 0);
   LfsDiagnostics dg = tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, n, std::max<std::size_t>(options.grain, 1)), LfsDiagnostics{},
       [&](const tbb::blocked_range<std::size_t>& range, LfsDiagnostics c) {
@@ -553,6 +746,7 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
           res.is_boundary[i] = r.boundary;
           res.status[i] = r.status;
           res.front_distance[i] = r.front;
+          if (p.layer_guard) mark[i] = r.layer;
           count(r, c);
         }
         return c;
@@ -561,6 +755,37 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
         merge(b, a);
         return a;
       });
+  // Growing the dropped set (see the file comment): Jacobi passes that read the marks of the
+  // previous pass only, so the result does not depend on the schedule.
+  const std::size_t threshold = options.layer_grow_neighbours;
+  for (unsigned pass = 0; pass < options.layer_grow_passes && dg.second_layer_dropped > 0 && threshold > 0; ++pass) {
+    std::vector<std::uint8_t> next(mark);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& range) {
+      for (std::size_t i = range.begin(); i != range.end(); ++i) {
+        if (mark[i] != 0 || !std::isfinite(res.phi[i])) continue;
+        const index_t* nb = knn.indices.data() + i * knn.k;
+        std::size_t c = 0;
+        for (std::size_t j = 0; j < k; ++j) c += nb[j] != invalid_index && mark[nb[j]] == 1;
+        if (c >= threshold) next[i] = 1;
+      }
+    });
+    std::size_t added = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (next[i] != 1 || mark[i] == 1) continue;
+      ++added;
+      dg.ok -= res.status[i] == CellStatus::ok;
+      dg.cut_by_hs -= res.status[i] == CellStatus::cut_by_hs;
+      dg.boundary -= res.is_boundary[i];
+      ++dg.degenerate;
+      ++dg.second_layer_dropped;
+      res.phi[i] = std::numeric_limits<double>::quiet_NaN();
+      res.status[i] = CellStatus::degenerate;
+      res.is_boundary[i] = 0;
+      res.front_distance[i] = std::numeric_limits<double>::quiet_NaN();
+    }
+    mark.swap(next);
+    if (added == 0) break;
+  }
   dg.points = n;
   res.diagnostics = dg;
   return res;

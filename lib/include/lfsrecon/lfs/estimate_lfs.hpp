@@ -22,7 +22,8 @@ namespace lfsrecon {
 enum class CellStatus : std::uint8_t {
   ok,          ///< φ from the cell of the k neighbours
   cut_by_hs,   ///< the boundary restriction H_s removed part of the cell
-  degenerate,  ///< fewer than 3 distinct neighbours or collinear neighbourhood: φ = NaN
+  degenerate,  ///< fewer than 3 distinct neighbours, collinear neighbourhood, or dropped by the
+               ///< second-layer guard (LfsOptions::layer_guard): φ = NaN
 };
 
 /// How H_s is built for a sample that fails Lemma 5's premise.
@@ -65,6 +66,39 @@ struct LfsOptions {
   /// FrontEstimate::chord the balanced value is 0.8 (the previous default).
   double boundary_band = 0.9;
   FrontEstimate front_estimate = FrontEstimate::chord_and_support;
+  /// Second-layer guard (issue 7, sharp creases): the restricted cell does not see a second sheet
+  /// lying along s's normal (its bisectors barely clip the tangent plane), so φ keeps its one-sheet
+  /// value and the graph's balls join two sheets closer than c·φ. When s's neighbours split by
+  /// height into two planar layers (gap >= layer_gap own-layer spacings, every sample of the other
+  /// layer >= layer_separation times the largest residual of s's layer off its plane, so noise
+  /// does not pass, and the layers within layer_max_angle_degrees of parallel, so a crease of the
+  /// surface itself does not either), with d = distance from s to the other layer's plane:
+  ///   * d >= layer_drop own-layer spacings: φ <= layer_phi_factor · d (the medial axis lies between
+  ///     the layers, lfs <= d/2; 0.36 keeps c·φ <= 0.9 d for the default c = 2.5, so the graph does not
+  ///     join the layers);
+  ///   * d < layer_drop spacings, layers diverging by more than layer_diverging_degrees (a fold
+  ///     closer than the sampling resolves): s is dropped, status degenerate and φ NaN, counted in
+  ///     second_layer_dropped;
+  ///   * d < layer_drop spacings, parallel layers (a plate thinner than the spacing): unchanged,
+  ///     the layers merge into one sheet.
+  /// Then the dropped set grows layer_grow_passes times into samples without a second layer of
+  /// their own that have >= layer_grow_neighbours dropped kNN neighbours (next to a fold line the
+  /// layers are too close to tell apart by height; kept, those samples join the halves again).
+  /// 0 passes or neighbours = no growth.
+  /// Off by default: on the synthetic 10° and 20° folds it turns a handle into a fold left out
+  /// (tests/test_robustness.cpp), but on real scans it also fires where no second sheet is (measured
+  /// 2026-12-14 on libcgal-demo's point sets, guard on vs off: building.ply 5012 samples dropped,
+  /// components 78 -> 155, loops 85 -> 163; ball.ply 118 dropped, unused 1 -> 8; cube.pwn 57
+  /// dropped near its edges; the bunny's ears 22), so it is for inputs known to fold onto themselves.
+  bool layer_guard = false;
+  double layer_gap = 0.25;
+  double layer_separation = 4.0;
+  double layer_max_angle_degrees = 30.0;
+  double layer_phi_factor = 0.36;
+  double layer_drop = 1.0;
+  double layer_diverging_degrees = 3.0;
+  unsigned layer_grow_passes = 3;
+  std::size_t layer_grow_neighbours = 4;
   bool early_exit = true;         ///< security-radius exit (identical cells; off only for testing)
   std::size_t grain = 512;        ///< points per parallel task
 };
@@ -79,6 +113,8 @@ struct LfsDiagnostics {
   std::size_t uncertified = 0;       ///< security-radius exit never fired: k too small to certify
   std::size_t pca_fallback = 0;      ///< closed-form eigen solver replaced by the iterative one
   std::size_t invalid_clips = 0;     ///< rejected half-planes (should stay 0)
+  std::size_t second_layer_clamped = 0;  ///< φ lowered to layer_phi_factor · (distance to a second layer)
+  std::size_t second_layer_dropped = 0;  ///< degenerate: a diverging second layer too close to resolve, or grown from those
   std::size_t neighbours_processed = 0;  ///< total over points (mean = this / points)
 };
 
@@ -96,7 +132,8 @@ struct LfsResult {
 };
 
 /// Throws Error(invalid_argument) when knn.size() != points.size(), options.k > knn.k, the
-/// effective k exceeds kMaxCellNeighbours (96) or is < 2, or max_gap_degrees is not in (0, 360).
+/// effective k exceeds kMaxCellNeighbours (96) or is < 2, max_gap_degrees is not in (0, 360), or a
+/// layer_* option is negative (or an angle not in [0, 90)).
 LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsOptions& options = {});
 
 }  // namespace lfsrecon
