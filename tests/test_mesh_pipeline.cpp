@@ -263,11 +263,11 @@ TEST(MeshPipeline, Moebius) {
   EXPECT_LE(surface_to_mesh(r, s), 1.0);
 }
 
-// Known gap: on the Möbius strip (13k points) the mesh -> surface maximum is 0.35 spacing, not
-// <= 0.1 (measured 2026-12-13 with this test). The culprits are boundary slivers: the final mesh
-// keeps boundary chords of 10-14 spacings between boundary samples, and on the strip's twisted
-// boundary such a chord leaves the surface. Disk and sphere meet the bound.
-TEST(MeshPipeline, DISABLED_MoebiusMeshToSurface) {
+// On the Möbius strip (13k points) the mesh -> surface maximum is within 0.1 spacing: 0.0325
+// (measured 2026-12-14 03:30, with and without that session's reinsertion change), 0.35 when
+// this was first measured (2026-12-13): the final mesh then kept boundary chords of 10-14
+// spacings between boundary samples, which on the strip's twisted boundary leave the surface.
+TEST(MeshPipeline, MoebiusMeshToSurface) {
   const Cloud c = moebius(0.02);
   const PipelineRun r = reconstruct(c);
   EXPECT_LE(mesh_to_surface(c, r, [&](const Vec3& x, index_t v) { return moebius_distance(x, c.u[v], c.v[v]); }), 0.1);

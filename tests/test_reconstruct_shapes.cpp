@@ -144,8 +144,12 @@ INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurface,
 
 // Known gap (measured 2026-12-13 20:50, this test's inputs, seeds 1 / 2): mesh -> surface max
 // hemisphere 0.033 / 0.284, open cylinder 0.167 / 0.239 spacings (before the boundary
-// refinement: 0.07 / 1.51 and 0.90 / 2.66). What remains are interior triangles 9-12 spacings
-// long a few spacings from a curved rim, whose flips the fold tests refuse.
+// refinement: 0.07 / 1.51 and 0.90 / 2.66); the same on 2026-12-14 03:25. What remains are
+// triangles 9-12 spacings long a few spacings from a curved rim. On the hemisphere, seed 2, they
+// are a flap of three triangles whose vertices all lie on the boundary, 3-13 spacings above the
+// rim, with boundary edges of 12.3 and 10.7 spacings, folded over interior points (8 of them
+// project into one flap triangle): boundary attachments onto 14-spacing boundary chords made it,
+// and the carving cannot peel it (apexes on the boundary; one flap vertex has no other triangle).
 class BoundaryMeshToSurfaceCurvedRim : public ::testing::TestWithParam<Shape> {};
 TEST_P(BoundaryMeshToSurfaceCurvedRim, DISABLED_AtMostATenthOfASpacing) { expect_mesh_to_surface_within_a_tenth(GetParam()); }
 INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurfaceCurvedRim, ::testing::Values(Shape::hemisphere, Shape::cylinder),
@@ -171,7 +175,9 @@ INSTANTIATE_TEST_SUITE_P(Shapes, BoundarySurfaceToMesh,
 // Known gap (measured 2026-12-13 21:10, seeds 1 / 2, evaluator's folded_faces): a few flaps
 // folded back onto the mesh near the boundary, 2-3 spacings in from it on the disk: disk 2 / 5,
 // annulus 5 / 4, hemisphere 2 / 2, open cylinder 9 / 2, saddle 5 / 4 of about 39 500 faces
-// (closed shapes: 0, asserted above). The boundary refinement halved them on the curved rims
+// (closed shapes: 0, asserted above); on 2026-12-14 03:25 (tree changed since; same with and
+// without that session's reinsertion change):
+// disk 3 / 5, annulus 3 / 4, hemisphere 3 / 2, open cylinder 6 / 2, saddle 4 / 4. The boundary refinement halved them on the curved rims
 // (hemisphere 26 / 10, cylinder 23 / 8 before).
 class BoundaryNoFold : public ::testing::TestWithParam<Shape> {};
 TEST_P(BoundaryNoFold, DISABLED_NoFaceFoldedOverItsNeighbours) {

@@ -177,16 +177,24 @@ TEST(Bunny, OneComponentWithTheSourceMeshsTopology) {
   expect_like_source(r);
 }
 
-// Known gap (measured 2026-12-13 21:00, default options, hops lowered to 2): 2 of 37 706 points
-// unused (reinsertion: their owner sites are in the site mesh, the walk fails), mesh -> source
-// max 2.45 spacings (p99 ~ 1e-14: the mesh is the source's triangulation but for a few
-// triangles), source -> mesh 0.59. Before the outlier test was made robust to density steps the
-// clean stage took 550 of these points for outliers (6 components); before adaptive_hops, at 3
-// hops: 2 components, 2 loops, mesh -> source 8.14.
-TEST(Bunny, DISABLED_AllPointsUsedOneComponent) {
+// Every point is used since the reinsertion walks from a second start (the nearest inserted
+// graph neighbour) before it clamps or gives up: 2 of 37 706 points were unused before (the
+// start one hop nearer their site lay 9 and 2.4 spacings away, on the coarse bottom and at an ear
+// tip; the walk from it failed and the search around it did not reach them).
+TEST(Bunny, AllPointsUsedOneComponent) {
   REQUIRE_SCAN(bunny_path());
   expect_all_points_one_component(bunny());
 }
+// Known gap (measured 2026-12-14 02:45, default options, hops lowered to 2): mesh -> source max
+// 2.45 spacings (p99 ~ 1e-14: the mesh is the source's triangulation but for 471 of 75 408
+// triangles), source -> mesh 0.59. The worst triangles (2.45 spacings off) are at the left ear's
+// tip, where the ear is thinner than the site spacing: the site mesh caps it with triangles that
+// join sites of its front to sites of its back (site 13872 with 22435 and 13131, source normals
+// 130-145 degrees apart), the front points inserted into those caps keep fans of 5-spacing edges
+// to the back (vertex 4741), and no single flip removes them (the quads are not convex in the
+// tangent plane). Before the outlier test was made robust to density steps the
+// clean stage took 550 of these points for outliers (6 components); before adaptive_hops, at 3
+// hops: 2 components, 2 loops, mesh -> source 8.14.
 TEST(Bunny, DISABLED_WithinOneSpacingOfSourceMesh) {
   REQUIRE_SCAN(bunny_path());
   expect_within_one_spacing(bunny());
@@ -218,9 +226,10 @@ TEST(FineSubsample, BunnyClosedOneComponentAllPointsUsed) {
   expect_all_points_one_component(r);
   expect_like_source(r);
 }
-// Known gap (measured 2026-12-13 20:35, hops 1, no outlier removal): mesh -> source max 1.54
+// Known gap (measured 2026-12-14 02:50, hops 1, no outlier removal): mesh -> source max 1.54
 // spacings, p99 ~ 1e-14 (the mesh is the source's triangulation except a few triangles),
-// source -> mesh 0.085.
+// source -> mesh 0.085. The triangles off the source (up to 1.54 spacings) are at the same ear
+// tip as in the default run (around vertex 13170), presumably the same cause.
 TEST(FineSubsample, DISABLED_BunnyWithinOneSpacingOfSourceMesh) {
   REQUIRE_SCAN(bunny_path());
   expect_within_one_spacing(bunny(kFine));

@@ -873,7 +873,8 @@ class FlipMesh {
   // Fallback when the greedy walk cycles (it can on a coarse curved mesh): breadth-first search over
   // the triangles near t0; the triangle containing p's projection with p nearest to its plane wins,
   // else the boundary edge of the visited triangles that p lies beyond, nearest first.
-  Located locate_by_search(const Vec3& p, index_t t0, index_t& t_out, std::array<double, 3>& bary, int& k_out) {
+  // `clamp`: whether the last resort below may be taken (false: failed instead).
+  Located locate_by_search(const Vec3& p, index_t t0, index_t& t_out, std::array<double, 3>& bary, int& k_out, bool clamp) {
     std::vector<index_t>& search_list = scratch->list;
     scratch->start();
     search_list.clear();
@@ -931,6 +932,7 @@ class FlipMesh {
     // No triangle holds the projection and no boundary is near: p lies in the normal cone of a
     // convex vertex of the (coarse) mesh, where the projections onto all adjacent planes miss their
     // triangles. Take the visited triangle with the largest minimum coordinate and clamp.
+    if (!clamp) return Located::failed;
     double best_min = -0.5;
     for (const index_t t : search_list) {
       std::array<double, 3> l{};
@@ -1018,14 +1020,25 @@ class FlipMesh {
 
   // deferred: the insertion needs triangles of another block (nothing was changed).
   enum class Insert { ok, duplicate, failed, deferred };
-  Insert insert(index_t p, index_t start, std::vector<index_t>& stack, const CsrGraph& graph) {
+  // `start`: the walk's start triangle; `start2` (or invalid_index): a second one, tried (walk,
+  // then search) when the walk and the search from `start` find no triangle; the search's clamp
+  // to the nearest triangle comes after both (taken first, the clamp put one of the two unused
+  // bunny points onto a vertex none of whose triangles holds its projection - a vertex hit, left
+  // out in every retry - while the walk from the second start finds the triangle that holds it).
+  Insert insert(index_t p, index_t start, index_t start2, std::vector<index_t>& stack, const CsrGraph& graph) {
     index_t t = invalid_index;
     std::array<double, 3> bary{};
     int k = -1;
     if (guarded() && region.end_slot - region.next_slot < 4) return Insert::deferred;  // the block's slots ran out
     Located where = locate(P[p], start, t, bary, k);
     stack.clear();
-    if (where == Located::failed) where = locate_by_search(P[p], start, t, bary, k);
+    const bool second = start2 != invalid_index;
+    if (where == Located::failed) where = locate_by_search(P[p], start, t, bary, k, !second);
+    if (where == Located::failed && second) {
+      where = locate(P[p], start2, t, bary, k);
+      if (where == Located::failed) where = locate_by_search(P[p], start2, t, bary, k, false);
+      if (where == Located::failed) where = locate_by_search(P[p], start, t, bary, k, true);
+    }
     if (where == Located::foreign) return Insert::deferred;
     if (where == Located::failed) {
       ++walk_failures;
@@ -1240,23 +1253,31 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
 
   std::vector<index_t> stack;
   std::vector<index_t> failed;
-  auto start_of = [&](const FlipMesh& m, index_t p) -> index_t {
-    // Closest inserted graph neighbour one hop nearer the site; else any inserted neighbour; else
-    // the site. A confined worker looks at its own block's points only.
-    index_t best = invalid_index, any = invalid_index;
-    double best_d = std::numeric_limits<double>::infinity(), any_d = best_d;
+  // Walk starts for p: first the closest inserted graph neighbour one hop nearer the site, else
+  // any inserted neighbour, else the site; second the closest inserted neighbour of any kind (or
+  // invalid_index when that is the first), tried only when the first start finds no triangle. A
+  // confined worker looks at its own block's points only.
+  // (The second start fixed the last unused points of the bunny scan, 2 of 37 706 before, 0
+  // after: on its coarse bottom and at an ear tip the first start lay 9 and 2.4 mean spacings
+  // away across a curved part, the walk from there failed and the search around it found no
+  // triangle holding p (or only the clamp), while neighbours 0.65 and 0.4 spacings away had been
+  // inserted long before.)
+  auto start_of = [&](const FlipMesh& m, index_t p) -> std::pair<index_t, index_t> {
+    index_t best = invalid_index, any = invalid_index, nearest = invalid_index;
+    double best_d = std::numeric_limits<double>::infinity(), any_d = best_d, nearest_d = best_d;
     for (const index_t q : graph.neighbours_of(p)) {
       if (!m.own_vertex(q) || m.vt[q] == invalid_index) continue;
       const double dd = (m.P[q] - m.P[p]).squaredNorm();
+      if (dd < nearest_d || (dd == nearest_d && key_less(q, nearest))) nearest_d = dd, nearest = q;
       if (owner[q] == owner[p] && hop[q] + 1 == hop[p]) {
         if (dd < best_d || (dd == best_d && key_less(q, best))) best_d = dd, best = q;
       } else if (dd < any_d || (dd == any_d && key_less(q, any))) {
         any_d = dd, any = q;
       }
     }
-    if (best != invalid_index) return m.vt[best];
-    if (any != invalid_index) return m.vt[any];
-    return m.vt[owner[p]];
+    const index_t first = best != invalid_index ? best : any;
+    if (first == invalid_index) return {m.vt[owner[p]], invalid_index};
+    return {m.vt[first], nearest == first ? invalid_index : m.vt[nearest]};
   };
   auto run = [&](FlipMesh& m, std::span<const index_t> list, std::vector<index_t>& fail, std::vector<index_t>& stk) {
     index_t deferred_region = invalid_index;
@@ -1268,13 +1289,13 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
         fail.push_back(p);
         continue;
       }
-      const index_t t0 = start_of(m, p);
+      const auto [t0, t1] = start_of(m, p);
       if (t0 == invalid_index) {
         fail.push_back(p);
         deferred_region = owner[p];
         continue;
       }
-      switch (m.insert(p, t0, stk, graph)) {
+      switch (m.insert(p, t0, t1, stk, graph)) {
         case FlipMesh::Insert::ok: ++m.d.inserted; break;
         case FlipMesh::Insert::duplicate: ++m.d.duplicates; break;
         case FlipMesh::Insert::failed:

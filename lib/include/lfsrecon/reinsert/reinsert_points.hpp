@@ -5,7 +5,9 @@
 // an already inserted graph neighbour of p one hop closer to p's site (so walks are O(1) long): in
 // each triangle the barycentric coordinates of p's projection onto the triangle's plane decide
 // (they are ratios of areas, independent of the triangle's orientation, so walks cross the seam of
-// a Möbius strip). Then:
+// a Möbius strip); when that walk and the search around its start find no triangle, the walk and
+// search start again from the nearest inserted graph neighbour, before the search's clamp to the
+// nearest triangle is taken. Then:
 //   * inside: split the triangle into 3, or the edge into 2 (+2) when a coordinate is within a
 //     relative tolerance of 0 (keeps zero-area triangles out on lattices);
 //   * beyond a boundary edge: a new boundary triangle (grows the mesh to the true boundary: the
