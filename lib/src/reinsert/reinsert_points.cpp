@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -18,6 +19,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/parallel_sort.h>
 
 namespace lfsrecon {
@@ -1468,28 +1470,50 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     mesh.compact(new_id, w);
   }
 
+  // The output passes read the final arrays only, so they run in parallel (serial they were
+  // ~0.2 s of the stage at 1e6 points); the counts are integer sums, the same for any schedule.
   ReconstructedMesh out;
   out.diagnostics = mesh.d;
+  const std::size_t nt = mesh.T.size();
   out.mesh.vertices.resize(3 * n);
-  for (std::size_t i = 0; i < n; ++i)
-    for (int c = 0; c < 3; ++c) out.mesh.vertices[3 * i + c] = mesh.P[i][c];
-  out.mesh.triangles.reserve(3 * mesh.T.size());
-  for (const Triangle& t : mesh.T) out.mesh.triangles.insert(out.mesh.triangles.end(), t.begin(), t.end());
+  out.mesh.triangles.resize(3 * nt);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i < r.end(); ++i)
+      for (int c = 0; c < 3; ++c) out.mesh.vertices[3 * i + c] = mesh.P[i][c];
+  });
   // Orientability: the site mesh was BFS-oriented and every operation keeps orientation, so seam
   // edges exist only in its non-orientable components.
-  std::size_t seams = 0;
-  for (std::size_t t = 0; t < mesh.T.size(); ++t)
-    for (int k = 0; k < 3; ++k) {
-      const index_t u = mesh.A[t][k];
-      if (u == invalid_index || u < t) continue;
-      const int ku = mesh.slot_of_edge(u, mesh.T[t][k], mesh.T[t][(k + 1) % 3]);
-      seams += ku >= 0 && mesh.T[u][ku] == mesh.T[t][k];
-    }
+  std::vector<std::uint8_t> used(n, 0);
+  const auto [seams, boundary_edges] = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, nt, 8192), std::pair<std::size_t, std::size_t>{0, 0},
+      [&](const tbb::blocked_range<std::size_t>& r, std::pair<std::size_t, std::size_t> acc) {
+        for (std::size_t t = r.begin(); t < r.end(); ++t) {
+          for (int k = 0; k < 3; ++k) {
+            out.mesh.triangles[3 * t + k] = mesh.T[t][k];
+            std::atomic_ref<std::uint8_t>(used[mesh.T[t][k]]).store(1, std::memory_order_relaxed);
+            const index_t u = mesh.A[t][k];
+            if (u == invalid_index) {
+              ++acc.second;
+              continue;
+            }
+            if (u < t) continue;
+            const int ku = mesh.slot_of_edge(u, mesh.T[t][k], mesh.T[t][(k + 1) % 3]);
+            acc.first += ku >= 0 && mesh.T[u][ku] == mesh.T[t][k];
+          }
+        }
+        return acc;
+      },
+      [](std::pair<std::size_t, std::size_t> a, std::pair<std::size_t, std::size_t> b) {
+        return std::pair<std::size_t, std::size_t>{a.first + b.first, a.second + b.second};
+      });
   out.orientable = site_mesh.orientable && seams == 0;
+  for (std::size_t i = 0; i < n; ++i) out.used_points += used[i];
+  used = std::vector<std::uint8_t>();
+  if (boundary_edges == 0) return out;
   // Boundary loops from the adjacency: each boundary vertex of a manifold has two boundary edges.
   std::vector<std::array<index_t, 2>> bn(n, {invalid_index, invalid_index});
   std::size_t pinched = 0;
-  for (std::size_t t = 0; t < mesh.T.size(); ++t)
+  for (std::size_t t = 0; t < nt; ++t)
     for (int k = 0; k < 3; ++k) {
       if (mesh.A[t][k] != invalid_index) continue;
       const index_t a = mesh.T[t][k], b = mesh.T[t][(k + 1) % 3];
@@ -1516,10 +1540,6 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
     }
     out.boundary_loops.push_back(std::move(loop));
   }
-  std::vector<std::uint8_t> used(n, 0);
-  for (const Triangle& t : mesh.T)
-    for (const index_t v : t) used[v] = 1;
-  for (std::size_t i = 0; i < n; ++i) out.used_points += used[i];
   return out;
 }
 
