@@ -9,10 +9,9 @@
 // Not compiled into sanitizer builds, whose own operator new checks new/delete pairing.
 #include <cstddef>
 #include <cstdlib>
-#include <cstdint>
 #include <new>
 
-#include <sys/mman.h>
+#include "../../lib/src/core/memory_layout.hpp"  // advise_huge_pages, the library's own
 
 #if defined(__has_feature)
 #if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
@@ -27,16 +26,6 @@
 namespace {
 
 constexpr std::size_t huge_advice_from = std::size_t{2} << 20;
-constexpr std::uintptr_t huge_page = std::uintptr_t{1} << 21;
-
-// Only whole 2 MiB pages inside the block can become huge pages; the advice is a hint, a refusal
-// changes nothing.
-void advise_huge_pages(void* p, std::size_t size) noexcept {
-  const auto first = reinterpret_cast<std::uintptr_t>(p);
-  const std::uintptr_t begin = (first + huge_page - 1) & ~(huge_page - 1);
-  const std::uintptr_t end = (first + size) & ~(huge_page - 1);
-  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-}
 
 void* allocate(std::size_t size, std::size_t alignment) noexcept {
   if (size == 0) size = 1;
@@ -46,7 +35,7 @@ void* allocate(std::size_t size, std::size_t alignment) noexcept {
   } else if (posix_memalign(&p, alignment, size) != 0) {
     p = nullptr;
   }
-  if (p != nullptr && size >= huge_advice_from) advise_huge_pages(p, size);
+  if (p != nullptr && size >= huge_advice_from) lfsrecon::detail::advise_huge_pages(p, size);
   return p;
 }
 

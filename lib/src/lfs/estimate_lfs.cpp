@@ -273,8 +273,9 @@ class PointWorker {
       planes_[j].ax = q_[j][0] * u(0) + q_[j][1] * u(1) + q_[j][2] * u(2);
       planes_[j].ay = q_[j][0] * v(0) + q_[j][1] * v(1) + q_[j][2] * v(2);
       planes_[j].b = 0.5 * d2_[j];
-      z_[j] = q_[j][0] * n(0) + q_[j][1] * n(1) + q_[j][2] * n(2);
     }
+    if (p_.layer_guard)  // heights above the plane: read by second_layer() only
+      for (int j = 0; j < m; ++j) z_[j] = q_[j][0] * n(0) + q_[j][1] * n(1) + q_[j][2] * n(2);
     double layer = p_.layer_guard ? second_layer() : std::numeric_limits<double>::infinity();
     if (layer < std::numeric_limits<double>::infinity()) r.layer = 2;
     if (layer < std::numeric_limits<double>::infinity() && layer < p_.layer_drop * layer_spacing_) {
