@@ -12,6 +12,7 @@
 #include <random>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <tbb/global_control.h>
@@ -446,6 +447,32 @@ TEST(FairSplitTree, SkewedInputKeepsLeafSizes) {
   o.min_leaf = 17;
   const auto t = lfsrecon::detail::build_fair_split_tree(v, o);
   for (index_t id : t.leaves) EXPECT_GE(t.nodes[id].size(), 17u);
+}
+
+// Near pairs are buffered while they fit a budget and found by two traversals (count, fill) past
+// it: both ways must give the same CSR, on a surface (few pairs per point) and in a volume (many),
+// for any thread count. Budget 0 forces the two traversals; 1e9 bytes per point never leaves the
+// buffers.
+TEST(FairSplitTree, NearPairsSameWithAndWithoutBuffers) {
+  for (const auto& [cloud, name] : {std::pair{torus(20000, 121), "torus"}, std::pair{uniform_cube(20000, 122), "cube"}}) {
+    const PointView v(cloud.data(), cloud.size() / 3);
+    lfsrecon::detail::FairSplitTreeOptions o;
+    o.min_leaf = 17;
+    o.parallel_cutoff = 600;
+    const auto t = lfsrecon::detail::build_fair_split_tree(v, o);
+    const auto buffered = lfsrecon::detail::near_leaf_pairs(t, 2.0, 600, 1e9);
+    ASSERT_GT(buffered.partners.size(), t.leaves.size()) << name;
+    for (int threads : {1, 2, 8}) {
+      tbb::task_arena arena(threads);
+      arena.execute([&] {
+        for (const double budget : {0.0, 1.0, 10.0}) {
+          const auto np = lfsrecon::detail::near_leaf_pairs(t, 2.0, 600, budget);
+          EXPECT_EQ(np.offsets, buffered.offsets) << name << " budget " << budget << " threads " << threads;
+          EXPECT_EQ(np.partners, buffered.partners) << name << " budget " << budget << " threads " << threads;
+        }
+      });
+    }
+  }
 }
 
 // knn_wspd fills its output arrays beside the tree build; knn_from_tree (the query phase alone)
