@@ -300,6 +300,9 @@ TEST(Cli, ReportHasPerStageMemoryAndTheCountsOfEveryStage) {
   EXPECT_EQ(d["reinsert"]["inserted"].get<std::size_t>() + d["sites"].get<std::size_t>() + d["unused_points"].get<std::size_t>(),
             2000u);
   EXPECT_EQ(j["output"], path("counts.ply"));
+  // A clean disk: the warnings list is there, and empty.
+  ASSERT_TRUE(j.contains("warnings") && j["warnings"].is_array()) << j.dump();
+  EXPECT_TRUE(j["warnings"].empty()) << j["warnings"].dump();
 }
 
 TEST(Cli, ProgressOnlyWhenAskedForOffATerminalAndNeverWithQuiet) {

@@ -172,6 +172,22 @@ TEST_P(Noise, ManifoldWithTheShapesTopology) {
   expect_manifold(x);
   expect_topology(x);
   expect_outliers_left_out(x);  // no outliers here: only the 99% of surface points used
+  EXPECT_TRUE(x.r.warnings.empty()) << x.r.warnings.front();
+}
+
+// Noise past what the method takes (Gaussian, sigma 2 spacings, on the sphere: measured on 5k
+// points 17 components and 13 loops, at sigma 1.5 still a sphere) must not pass silently: the
+// mesh's loops are the ones the warnings name, and a closed result carries no loop warning.
+TEST(NoiseBeyondTheMethod, TheLostTopologyIsWarnedOf) {
+  const Outcome x = run(Case{lfsrecon::Shape::sphere, 2.0, 0});
+  expect_manifold(x);
+  const std::size_t loops = x.r.diagnostics.faces.interior_loops;
+  bool warned = false;
+  for (const std::string& w : x.r.warnings)
+    warned = warned || (w.find("faces.interior_loops") != std::string::npos && w.starts_with(std::to_string(loops) + " "));
+  EXPECT_GT(x.t.boundary_loops, 0u) << "the sphere came out closed at 2 spacings of noise: pick a harder case; " << describe(x);
+  EXPECT_EQ(warned, x.t.boundary_loops > 0) << describe(x);
+  EXPECT_EQ(warned, loops > 0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Issue7, Noise,

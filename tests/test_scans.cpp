@@ -169,6 +169,17 @@ TEST(Kitten, NoPointTakenForAnOutlierOrDuplicate) {
 
 // The default run lowers the subsample to 2 hops (adaptive_hops: the faces stage reports the
 // 3-hop sites too sparse for the ears) and comes out closed, one component, chi 2 like the source.
+// The result's warnings (reconstruct.hpp, result_warnings) stay silent on both scans, whose
+// meshes are right; a warning here would be a false alarm users learn to ignore.
+TEST(Bunny, NoWarnings) {
+  REQUIRE_SCAN(bunny_path());
+  EXPECT_TRUE(bunny().rec.warnings.empty()) << bunny().rec.warnings.front();
+}
+TEST(Kitten, NoWarnings) {
+  REQUIRE_SCAN(kitten_path());
+  EXPECT_TRUE(kitten().rec.warnings.empty()) << kitten().rec.warnings.front();
+}
+
 TEST(Bunny, OneComponentWithTheSourceMeshsTopology) {
   REQUIRE_SCAN(bunny_path());
   const ScanRun& r = bunny();

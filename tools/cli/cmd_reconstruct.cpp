@@ -210,6 +210,9 @@ void reconstruct_one(const ReconstructArgs& args, const std::string& input, cons
   f["boundary_loops"] = r.boundary_loops.size();
   f["orientable"] = r.orientable;
   f["diagnostics"] = diagnostics_json(r, args);
+  f["warnings"] = r.warnings;
+  if (!quiet)
+    for (const std::string& w : r.warnings) bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + "warning: " + w);
   if (!quiet)
     bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + std::to_string(in.cloud.size()) + " points -> " +
                    std::to_string(r.mesh.triangle_count()) + " triangles, " + std::to_string(r.boundary_loops.size()) +
@@ -242,6 +245,7 @@ int run_single(const ReconstructArgs& args) {
     reconstruct_one(args, args.inputs[0], args.output, report, bar, 0, "", true, false);
     bar.clear();
     const auto& f = report.fields();
+    for (const auto& w : f["warnings"]) info(args.shared, "reconstruct: warning: " + w.get<std::string>());
     info(args.shared, "reconstruct: " + std::to_string(f["points"].get<std::uint64_t>()) + " points -> " +
                           std::to_string(f["triangles"].get<std::size_t>()) + " triangles, " +
                           std::to_string(f["boundary_loops"].get<std::size_t>()) + " boundary loops, " +

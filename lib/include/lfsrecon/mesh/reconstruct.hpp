@@ -92,7 +92,21 @@ struct Reconstruction {
   std::vector<std::uint8_t> is_boundary;              ///< n, from the φ stage
   std::vector<StageTime> stages;
   ReconstructDiagnostics diagnostics;
+  /// What the caller should know before trusting this mesh, one sentence each (empty when nothing
+  /// is suspicious; measured empty on seven fixture shapes, 20k blue-noise points with normal noise
+  /// up to 1 spacing (the sphere up to 1.5), and on the bunny and kitten scans): holes the sample does not explain, subsample sites left unmeshed,
+  /// input points that are not vertices of the mesh. Each names its count and the diagnostics
+  /// field it comes from. See result_warnings.
+  std::vector<std::string> warnings;
 };
+
+/// The warnings of a reconstruction of `input_points` points from its diagnostics (pure; O(1)).
+/// Rules: faces.interior_loops > 0 after the subsample was refined as far as adaptive_hops goes
+/// (loops without boundary evidence: what a sample too noisy, too sparse or too sharp for its
+/// spacing leaves, e.g. Gaussian noise of 2 spacings on a sphere); faces.isolated_sites > 0; more
+/// than 0.5% of the points unused, merged duplicates not counted (the fixtures leave at most 0.11%
+/// out, at 1 spacing of noise).
+std::vector<std::string> result_warnings(const ReconstructDiagnostics& diagnostics, std::size_t input_points);
 
 Reconstruction reconstruct(const PointView& points, const ReconstructOptions& options = {});
 
