@@ -449,6 +449,29 @@ TEST(FairSplitTree, SkewedInputKeepsLeafSizes) {
   for (index_t id : t.leaves) EXPECT_GE(t.nodes[id].size(), 17u);
 }
 
+// Extreme scales: beyond ~1e150 the squared distances overflow to inf and below ~1e-150 they
+// underflow to 0, so every candidate ties and rows came out in index order. Both methods now work
+// on an exactly scaled copy: the same neighbours as the unscaled cloud, and where the true squared
+// distance is a double (2^±400) exactly the unscaled one times 2^±800.
+TEST(Knn, ExtremeScalesGiveTheUnscaledNeighbours) {
+  const Cloud ref = torus(3000, 131);
+  const PointView rv(ref.data(), ref.size() / 3);
+  for (const auto method : {lfsrecon::KnnMethod::wspd, lfsrecon::KnnMethod::kdtree}) {
+    const KnnResult base = lfsrecon::all_knn(rv, {16, method});
+    for (const double s : {0x1p400, 0x1p-400, 1e200, 1e-200}) {
+      Cloud c = ref;
+      for (double& x : c) x *= s;
+      const KnnResult r = lfsrecon::all_knn(PointView(c.data(), c.size() / 3), {16, method});
+      EXPECT_EQ(r.indices, base.indices) << "scale " << s;
+      if (s == 0x1p400 || s == 0x1p-400) {
+        std::size_t off = 0;
+        for (std::size_t i = 0; i < r.dist2.size(); ++i) off += r.dist2[i] != s * s * base.dist2[i];
+        EXPECT_EQ(off, 0u) << "scale " << s;
+      }
+    }
+  }
+}
+
 // Near pairs are buffered while they fit a budget and found by two traversals (count, fill) past
 // it: both ways must give the same CSR, on a surface (few pairs per point) and in a volume (many),
 // for any thread count. Budget 0 forces the two traversals; 1e9 bytes per point never leaves the

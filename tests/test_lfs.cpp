@@ -425,8 +425,11 @@ TEST(EstimateLfs, ScaleAndTranslationInvariance) {
   struct Case {
     double scale, shift, tol;
   };
-  // Translation by 1e6 rounds the input at ulp(1e6) = 1.2e-10, i.e. 1e-8 of the spacing.
-  for (const Case c : {Case{1e-3, 0, 1e-6}, Case{1e3, 0, 1e-6}, Case{1, 1e6, 1e-6}}) {
+  // Translation by 1e6 rounds the input at ulp(1e6) = 1.2e-10, i.e. 1e-8 of the spacing. At
+  // 1e±200 the squared distances leave the doubles' range (every cell was degenerate before
+  // estimate_lfs scaled such inputs exactly by a power of two).
+  for (const Case c : {Case{1e-3, 0, 1e-6}, Case{1e3, 0, 1e-6}, Case{1, 1e6, 1e-6}, Case{1e200, 0, 1e-6},
+                       Case{1e-200, 0, 1e-6}}) {
     std::vector<double> t(xyz.size());
     for (std::size_t i = 0; i < xyz.size(); ++i) t[i] = xyz[i] * c.scale + c.shift;
     const LfsResult r = lfs_of(t);

@@ -446,7 +446,23 @@ TEST_P(ScaleTest, PowerOfTwoScaleScalesPhiExactly) {
   EXPECT_EQ(a.r.mesh.triangle_count(), b.r.mesh.triangle_count());
 }
 
-INSTANTIATE_TEST_SUITE_P(Robustness, ScaleTest, ::testing::Values(1e-6, 1e6));
+// 1e±300: the squared spacing is far outside the doubles' range (it overflowed to inf or
+// underflowed to 0 before reconstruct scaled such inputs: an empty mesh); 1e±160 likewise.
+INSTANTIATE_TEST_SUITE_P(Robustness, ScaleTest, ::testing::Values(1e-6, 1e6, 1e-160, 1e160, 1e-300, 1e300));
+
+// A unit sphere moved to 1e15, where consecutive doubles are 0.125 apart: the input itself has lost
+// the sample (most points collapse onto a few grid nodes). No mesh can be right; the result must
+// be valid and say why it is empty.
+TEST(Robustness, CoordinatesCoarserThanTheSpacingAreWarnedOf) {
+  Pts p = sphere(3000);
+  for (double& c : p.xyz) c = 1e15 + c;
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  bool warned = false;
+  for (const std::string& w : x.r.warnings) warned = warned || w.find("diagnostics duplicates") != std::string::npos;
+  EXPECT_GT(x.r.diagnostics.duplicates, 300u);
+  EXPECT_TRUE(warned) << x.r.warnings.size() << " warnings";
+}
 
 // ---------------------------------------------------------------------------------------------
 // Sampling density and quality
@@ -572,6 +588,23 @@ TEST(Robustness, OneFarOutlierLeavesTheSphere) {
   EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size() - 1));
   EXPECT_EQ(x.r.diagnostics.outliers, 1u);
   EXPECT_TRUE(std::binary_search(x.r.excluded.begin(), x.r.excluded.end(), static_cast<index_t>(p.size() - 1)));
+}
+
+// The far point at 1e100 .. 1e300 radii: its squared distances overflow to inf. Before the
+// duplicate test capped its squared tolerance (inf <= inf), its 16 neighbours were merged into it
+// as near-duplicates (5966 of 5996 triangles at 3000 points); a scale taken from the bounding box
+// would scale the sphere's spacing into underflow (an empty mesh): the robust extent is used.
+TEST(Robustness, OneOutlierAsFarAsTheDoublesGoLeavesTheSphere) {
+  for (const double far : {1e100, 1e200, -1e300}) {
+    Pts p = sphere(8000);
+    p.add({far, 0.5, -0.25});
+    const Outcome x = run(p);
+    expect_valid(x, p.view());
+    expect_topology(x, 2, 0, true);
+    EXPECT_EQ(x.r.diagnostics.duplicates, 0u) << far;
+    EXPECT_EQ(x.r.diagnostics.outliers, 1u) << far;
+    EXPECT_EQ(x.used_count, p.size() - 1) << far << ": " << describe(x);
+  }
 }
 
 // The same input with outlier detection turned off: still a valid result (the option is honoured).

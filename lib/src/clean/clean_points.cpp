@@ -249,8 +249,13 @@ DuplicateClasses near_duplicates(const PointView& points, const KnnResult& knn, 
   auto tolerance2 = [&](std::size_t i) {
     double m = 0;
     for (int d = 0; d < 3; ++d) m = std::max(m, std::abs(points.coord(i, d)));
-    const double t = std::max(options.relative_tolerance * std::sqrt(kth_dist2(knn, i)), options.ulp_tolerance * eps * m);
-    return t * t;
+    // A point ~1e200 from the rest has an overflowed k-th distance and a tolerance whose square
+    // overflows: inf <= inf would make every neighbour its duplicate. The relative part is then
+    // dropped and the square capped (an overflowed distance is never near).
+    const double kth2 = kth_dist2(knn, i);
+    const double rel = std::isfinite(kth2) ? options.relative_tolerance * std::sqrt(kth2) : 0.0;
+    const double t = std::max(rel, options.ulp_tolerance * eps * m);
+    return std::min(t * t, std::numeric_limits<double>::max());
   };
   // Candidates: the nearest neighbour is near. Flags, then a sequential gather, so that the list
   // is in index order whatever the thread count.

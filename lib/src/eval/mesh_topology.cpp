@@ -13,6 +13,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <numeric>
 #include <string>
 
@@ -105,11 +106,16 @@ class ParityUnionFind {
 
 // Scale-relative zero-area test: |ab x ac| <= 1e-12 * (longest edge)^2. The cross product of two
 // edges scales with the square of the edge length, so the ratio is a sine-like, unit-free quantity.
+// The edges are divided by their largest coordinate first: squared lengths of 1e-160 or 1e160
+// would underflow to 0 or overflow to inf and call every triangle degenerate.
 bool zero_area(const TriangleMesh& m, index_t a, index_t b, index_t c) {
   const Eigen::Vector3d pa(m.vertices[3 * a], m.vertices[3 * a + 1], m.vertices[3 * a + 2]);
   const Eigen::Vector3d pb(m.vertices[3 * b], m.vertices[3 * b + 1], m.vertices[3 * b + 2]);
   const Eigen::Vector3d pc(m.vertices[3 * c], m.vertices[3 * c + 1], m.vertices[3 * c + 2]);
-  const Eigen::Vector3d ab = pb - pa, ac = pc - pa, bc = pc - pb;
+  Eigen::Vector3d ab = pb - pa, ac = pc - pa, bc = pc - pb;
+  const double unit = std::max({ab.cwiseAbs().maxCoeff(), ac.cwiseAbs().maxCoeff(), bc.cwiseAbs().maxCoeff()});
+  if (!(unit > 0) || !std::isfinite(unit)) return !(unit > 0);
+  ab /= unit, ac /= unit, bc /= unit;
   const double scale = std::max({ab.squaredNorm(), ac.squaredNorm(), bc.squaredNorm()});
   return ab.cross(ac).norm() <= 1e-12 * scale;
 }

@@ -25,6 +25,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
 
+#include "../core/working_scale.hpp"
 #include "knn_internal.hpp"
 #include "lfsrecon/core/error.hpp"
 
@@ -197,6 +198,12 @@ KnnResult knn_kdtree(const PointView& points, const KnnKdtreeOptions& options) {
   if (options.leaf_max_size == 0) throw Error(ErrorCode::invalid_argument, "knn_kdtree: leaf_max_size must be >= 1");
   detail::check_knn_input(points, "knn_kdtree");
   if (options.k == 0) return KnnResult{};
+  if (const int e = detail::working_scale_exponent(points); e != 0) {  // as in knn_wspd
+    const std::vector<double> xyz = detail::scaled_copy(points, e);
+    KnnResult r = knn_kdtree(PointView(xyz.data(), points.size()), options);
+    for (double& d : r.dist2) d = std::ldexp(d, 2 * e);
+    return r;
+  }
   if (points.scalar_type() == ScalarType::f32) return detail::kdtree_impl<float>(points, options);
   return detail::kdtree_impl<double>(points, options);
 }

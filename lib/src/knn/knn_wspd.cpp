@@ -19,6 +19,7 @@
 #include "lfsrecon/knn/knn_wspd.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -28,6 +29,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 
+#include "../core/working_scale.hpp"
 #include "knn_internal.hpp"
 #include "lfsrecon/core/error.hpp"
 
@@ -221,6 +223,14 @@ KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options) {
   if (n >= static_cast<std::size_t>(invalid_index))
     throw Error(ErrorCode::invalid_argument,
                 "knn_wspd: " + std::to_string(n) + " points exceed the 32-bit index range");
+  if (const int e = detail::working_scale_exponent(points); e != 0) {
+    // Squared distances would overflow or underflow: neighbours from an exactly scaled copy, the
+    // distances scaled back (inf where the true value exceeds a double).
+    const std::vector<double> xyz = detail::scaled_copy(points, e);
+    KnnResult r = knn_wspd(PointView(xyz.data(), n), options);
+    for (double& d : r.dist2) d = std::ldexp(d, 2 * e);
+    return r;
+  }
   detail::FairSplitTreeOptions tree_options;
   tree_options.min_leaf = std::max(options.k + 1, options.leaf_size);
   tree_options.parallel_cutoff = options.parallel_cutoff;

@@ -14,6 +14,7 @@
 #include "lfsrecon/clean/clean_points.hpp"
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
+#include "../core/working_scale.hpp"
 
 namespace lfsrecon {
 namespace {
@@ -107,6 +108,13 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   }
   out.diagnostics.non_finite = out.excluded.size();
   const std::size_t n = points.size();
+  // Extreme scales (core/working_scale.hpp): the stages, whose φ predicates multiply several
+  // squared distances, work on a copy scaled by a power of two, and φ is scaled back at the end.
+  const int scale_exp = detail::working_scale_exponent(points);
+  if (scale_exp != 0) {
+    compact = detail::scaled_copy(points, scale_exp);
+    points = PointView(compact.data(), n);
+  }
 
   // The outputs over the input points: vertices = the input, φ NaN, normals and flags 0 where a
   // point takes no part; filled once nothing else is alive.
@@ -126,6 +134,7 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
     out.excluded.resize(n_in);
     for (std::size_t i = 0; i < n_in; ++i) out.excluded[i] = static_cast<index_t>(i);
     out.diagnostics.unused = n_in;
+    out.warnings = result_warnings(out.diagnostics, n_in);
     runner.report("done", 1.0);
     return out;
   };
@@ -285,6 +294,8 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   release(work);
   fill_vertices();
   std::sort(out.excluded.begin(), out.excluded.end());
+  if (scale_exp != 0)
+    for (double& p : out.phi) p = std::ldexp(p, scale_exp);
   out.warnings = result_warnings(out.diagnostics, n_in);
   runner.report("done", 1.0);
   return out;
@@ -303,6 +314,13 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
     w.push_back(std::to_string(f.isolated_sites) + " subsample site" + (f.isolated_sites == 1 ? "" : "s") +
                 " in no triangle of the site mesh (diagnostics faces.isolated_sites): the surface near them is "
                 "covered only by the reinsertion, or not at all");
+  if (input_points > 0 && 10 * d.duplicates > input_points) {
+    char pct[32];
+    std::snprintf(pct, sizeof pct, "%.1f", 100.0 * static_cast<double>(d.duplicates) / static_cast<double>(input_points));
+    w.push_back(std::to_string(d.duplicates) + " of " + std::to_string(input_points) + " input points (" + pct +
+                "%) coincide with another point or lie within rounding of it and were merged (diagnostics "
+                "duplicates): repeated points, or coordinates stored coarser than the sample's spacing");
+  }
   // unused counts every input point that is no vertex of the mesh; merged duplicates lie on a
   // vertex and lose nothing, so they do not count here.
   const std::size_t lost = d.unused - std::min(d.unused, d.duplicates);

@@ -10,7 +10,9 @@
 // cleaning runs inside the "knn" stage (its time and progress are the kNN's). Output is manifold (every edge
 // in one or two triangles, every vertex link one disk or one half-disk), without degenerate or
 // duplicate triangles, consistently oriented per orientable component. Same output for any
-// thread count: every stage is deterministic.
+// thread count: every stage is deterministic. Any scale: where the points' extent lies outside
+// [2^-32, 2^32] the stages work on a copy scaled by a power of two (exact) and φ is scaled back,
+// so a sample at 1e-300 or 1e300 gives the mesh it gives at 1.
 // Errors: Error(cancelled) when the progress callback returns false; Error(invalid_argument) for
 // options out of range. Runs in the caller's tbb::task_arena.
 // Complexity: O(n k) time for the local stages, dominated by kNN and φ; memory O(n (k + degree)).
@@ -104,7 +106,9 @@ struct Reconstruction {
 /// Rules: faces.interior_loops > 0 after the subsample was refined as far as adaptive_hops goes
 /// (loops without boundary evidence: what a sample too noisy, too sparse or too sharp for its
 /// spacing leaves, e.g. Gaussian noise of 2 spacings on a sphere); faces.isolated_sites > 0; more
-/// than 0.5% of the points unused, merged duplicates not counted (the fixtures leave at most 0.11%
+/// than 10% of the points merged as duplicates (e.g. coordinates stored coarser than the spacing:
+/// a unit sphere moved to 1e15, where a double's step is 0.125); more than 0.5% of the points
+/// unused, merged duplicates not counted (the fixtures leave at most 0.11%
 /// out, at 1 spacing of noise).
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& diagnostics, std::size_t input_points);
 
