@@ -142,16 +142,15 @@ TEST_P(BoundaryMeshToSurface, AtMostATenthOfASpacing) { expect_mesh_to_surface_w
 INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurface,
                          ::testing::Values(Shape::disk, Shape::annulus, Shape::moebius, Shape::saddle), shape_label);
 
-// Known gap (measured 2026-12-13 20:50, this test's inputs, seeds 1 / 2): mesh -> surface max
-// hemisphere 0.033 / 0.284, open cylinder 0.167 / 0.239 spacings (before the boundary
-// refinement: 0.07 / 1.51 and 0.90 / 2.66); the same on 2026-12-14 03:25. What remains are
-// triangles 9-12 spacings long a few spacings from a curved rim. On the hemisphere, seed 2, they
-// are a flap of three triangles whose vertices all lie on the boundary, 3-13 spacings above the
-// rim, with boundary edges of 12.3 and 10.7 spacings, folded over interior points (8 of them
-// project into one flap triangle): boundary attachments onto 14-spacing boundary chords made it,
-// and the carving cannot peel it (apexes on the boundary; one flap vertex has no other triangle).
+// The curved rims (hemisphere, open cylinder), seeds 1 / 2, mesh -> surface max measured
+// 2026-12-18: hemisphere 0.033 / 0.042, open cylinder 0.044 / 0.033 spacings (before that day's
+// reinsertion change 0.033 / 0.284 and 0.167 / 0.239: on the hemisphere, seed 2, a flap of three
+// triangles 10-13 spacings long folded over interior points, grown from spikes by which points far
+// beyond the site mesh's front attached; on the cylinder, chords of 7-9 spacings along the rim left
+// inside slivers by front points split into their triangles. Now attachments need graph edges,
+// front points split the chord instead, and refine_boundary looks in the neighbours' regions too).
 class BoundaryMeshToSurfaceCurvedRim : public ::testing::TestWithParam<Shape> {};
-TEST_P(BoundaryMeshToSurfaceCurvedRim, DISABLED_AtMostATenthOfASpacing) { expect_mesh_to_surface_within_a_tenth(GetParam()); }
+TEST_P(BoundaryMeshToSurfaceCurvedRim, AtMostATenthOfASpacing) { expect_mesh_to_surface_within_a_tenth(GetParam()); }
 INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurfaceCurvedRim, ::testing::Values(Shape::hemisphere, Shape::cylinder),
                          shape_label);
 
@@ -178,7 +177,9 @@ INSTANTIATE_TEST_SUITE_P(Shapes, BoundarySurfaceToMesh,
 // (closed shapes: 0, asserted above); on 2026-12-14 03:25 (tree changed since; same with and
 // without that session's reinsertion change):
 // disk 3 / 5, annulus 3 / 4, hemisphere 3 / 2, open cylinder 6 / 2, saddle 4 / 4. The boundary refinement halved them on the curved rims
-// (hemisphere 26 / 10, cylinder 23 / 8 before).
+// (hemisphere 26 / 10, cylinder 23 / 8 before). On 2026-12-18, after that day's reinsertion
+// change (graph edges for attachments, front points splitting boundary chords): disk 1 / 4,
+// annulus 2 / 2, hemisphere 1 / 1, open cylinder 3 / 1, saddle 4 / 4.
 class BoundaryNoFold : public ::testing::TestWithParam<Shape> {};
 TEST_P(BoundaryNoFold, DISABLED_NoFaceFoldedOverItsNeighbours) {
   for (std::uint64_t seed : {1u, 2u}) {

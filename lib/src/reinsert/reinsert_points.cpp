@@ -41,6 +41,7 @@ struct MeshArrays {
   std::vector<std::array<index_t, 3>> A;
   std::vector<index_t> vt;
   std::span<const float> N;  // PCA normals (3 per point, unoriented) or empty
+  std::span<const std::uint8_t> F;  // the φ stage's boundary flags (1 per point) or empty
 };
 
 // Confinement of a worker to one region of the region-parallel phase. Blocks own vertices (by
@@ -60,13 +61,14 @@ struct RegionGuard {
 
 class FlipMesh {
  public:
-  FlipMesh(MeshArrays& m, const ReinsertOptions& opt) : P(m.P), T(m.T), A(m.A), vt(m.vt), N(m.N), opt_(opt) {}
+  FlipMesh(MeshArrays& m, const ReinsertOptions& opt) : P(m.P), T(m.T), A(m.A), vt(m.vt), N(m.N), F(m.F), opt_(opt) {}
 
   const std::vector<Vec3>& P;
   std::vector<Triangle>& T;
   std::vector<std::array<index_t, 3>>& A;
   std::vector<index_t>& vt;
   std::span<const float>& N;
+  std::span<const std::uint8_t>& F;
   ReinsertDiagnostics d;
   std::size_t flip_cap = 0;  // on d.flips; a block's worker starts at 0, so its cap is per block
   RegionGuard region;
@@ -515,19 +517,23 @@ class FlipMesh {
   // attach one by one and leave the chord inside a stack of slivers that lies off a curved
   // surface and that no flip removes (measured: open cylinder, Möbius and hemisphere rims, 0.7-2.7
   // spacings mesh -> surface). While the site triangles are still fat, each boundary edge is split
-  // from outside by the unplaced point of its ends' Voronoi regions that lies farthest beyond it
-  // over its middle part (or, with the φ stage's flags, a flagged point just inside it: on a
+  // from outside by the unplaced point of the Voronoi regions at its ends (the regions of the
+  // ends' owners and of their graph neighbours' owners) that lies farthest beyond it over its
+  // middle part (or, with the φ stage's flags, a flagged point just inside it: on a
   // curved rim the front's points lie off the chord's plane, not beyond it in that plane):
   // t = (x, y, c) becomes (x, v, c), (v, y, c) and v joins the boundary - the local hull of the
   // front, as in quickhull. The two halves are refined in turn, so the boundary chain follows the
   // sample's front before the interior is filled. A candidate is refused where the new triangles
   // would turn against t or the PCA normals. (A free-angle test at x and y, as attach() has, is
   // sound in principle but measured worse: folded faces on the six boundary fixtures 2-9 -> 3-10
-  // per 20k points, since the refused points attach later, one by one.) Candidates in coordinate
-  // order, edges in triangle order:
-  // deterministic and independent of the input order. O(B · R) for B boundary edges and R points
-  // per region.
-  std::size_t refine_boundary(std::span<const index_t> owner, std::span<const std::uint8_t> flagged) {
+  // per 20k points, since the refused points attach later, one by one.) The regions of the
+  // neighbours count because where the site mesh stops well short of the rim the points beyond a
+  // chord belong to sites without triangles there (hemisphere, seed 2: with the owners' regions
+  // only, a 14.6-spacing chord 10 spacings inside the rim was left, and the points beyond it
+  // attached one by one into a flap folded over the mesh, 0.28 spacing off the surface).
+  // Candidates in coordinate order, edges in triangle order: deterministic and independent of the
+  // input order. O(B · g · R) for B boundary edges, g graph neighbours and R points per region.
+  std::size_t refine_boundary(std::span<const index_t> owner, std::span<const std::uint8_t> flagged, const CsrGraph& graph) {
     const std::size_t n = P.size();
     // Voronoi regions as CSR: region_start[s] .. region_start[s + 1] in region_points.
     std::vector<index_t> region_start(n + 1, 0), region_points;
@@ -553,6 +559,7 @@ class FlipMesh {
     constexpr double kMiddle = 0.2;           // v projects onto the middle 60% of the edge
     constexpr double kInside = 0.25;          // how far inside a flagged point may lie, in edge lengths
     std::size_t splits = 0;
+    std::vector<index_t> sites;  // the regions searched for one edge (reused)
     while (!work.empty()) {
       const auto [t, k] = work.back();
       work.pop_back();
@@ -565,7 +572,14 @@ class FlipMesh {
       if (!(len > 0 && out_len > 0)) continue;
       index_t best = invalid_index;
       double best_off = std::numeric_limits<double>::infinity();
-      for (const index_t site : {owner[x], owner[y]}) {
+      sites.clear();
+      sites.push_back(owner[x]);
+      sites.push_back(owner[y]);
+      for (const index_t end : {x, y})
+        for (const index_t q : graph.neighbours_of(end)) sites.push_back(owner[q]);
+      std::sort(sites.begin(), sites.end());
+      sites.erase(std::unique(sites.begin(), sites.end()), sites.end());
+      for (const index_t site : sites) {
         if (site >= n) continue;
         for (index_t i = region_start[site]; i < region_start[site + 1]; ++i) {
           const index_t v = region_points[i];
@@ -578,7 +592,6 @@ class FlipMesh {
           const double off = -beyond;
           if (off < best_off || (off == best_off && coord_less(v, best))) best_off = off, best = v;
         }
-        if (owner[x] == owner[y]) break;
       }
       if (best == invalid_index) continue;
       bool ok = true;
@@ -601,6 +614,55 @@ class FlipMesh {
       work.emplace_back(t, 0);   // (x, v), refined first
     }
     return splits;
+  }
+
+  static bool is_graph_edge(const CsrGraph& graph, index_t a, index_t b) {
+    const auto row = graph.neighbours_of(a);
+    return std::binary_search(row.begin(), row.end(), b);
+  }
+
+  // refine_boundary's split during the insertions, for the points it did not take: the boundary
+  // edge of t that p should split - t = (x, y, c) becomes (x, p, c), (p, y, c) and the chord
+  // (x, y) goes - rather than leave in place: p projects onto its middle part and lies beyond it
+  // by less than half its length (only the edge the walk left t by, `only`), or, if the φ stage
+  // flagged p, just inside it (any boundary edge of t, `only` < 0: on a curved rim the front's
+  // points fall inside the chord in t's plane, and split into t they leave the chord in a sliver
+  // that no flip removes). -1 if none. t is often a sliver here already, so its own normal says
+  // nothing: given the PCA normals, the new triangles must agree with them and face the same way
+  // at their shared vertices p and c.
+  // (Measured, 20k blue noise, seeds 1 / 2, over the wider refine_boundary and the graph-edge
+  // rule of attach(): folded faces disk 4 / 4 -> 1 / 4, annulus 3 / 5 -> 2 / 2, hemisphere
+  // 3 / 3 -> 1 / 1, open cylinder 3 / 1 -> 3 / 1, saddle 4 / 5 -> 4 / 4; mesh -> surface max
+  // the same within 0.01 spacing.)
+  int boundary_edge_to_split(index_t t, index_t p, int only) const {
+    const bool flagged = !F.empty() && F[p];
+    if (!flagged && only < 0) return -1;
+    constexpr double kMiddle = 0.2, kInside = 0.25;  // as in refine_boundary
+    for (int k = 0; k < 3; ++k) {
+      if (A[t][k] != invalid_index || (only >= 0 && k != only)) continue;
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3], c = T[t][(k + 2) % 3];
+      const Vec3 e = P[y] - P[x], nt = normal(t);
+      Vec3 out = e.cross(nt);
+      if (out.dot(P[c] - P[x]) > 0) out = -out;
+      const double len = e.norm(), out_len = out.norm();
+      if (!(len > 0 && out_len > 0)) continue;
+      const Vec3 dv = P[p] - P[x];
+      const double s = dv.dot(e) / (len * len), beyond = dv.dot(out) / out_len;
+      if (!(s > kMiddle && s < 1 - kMiddle && beyond < 0.5 * len && (beyond > 0 || (flagged && beyond > -kInside * len)))) continue;
+      const Vec3 n1 = (P[p] - P[x]).cross(P[c] - P[x]), n2 = (P[y] - P[p]).cross(P[c] - P[p]);
+      const double l1 = n1.norm(), l2 = n2.norm();
+      if (!(l1 > 0 && l2 > 0)) continue;
+      bool ok = true;
+      if (has_pca()) {
+        for (const index_t v : {x, p, c}) ok = ok && std::fabs(n1.dot(pca(v))) >= 0.5 * l1 * pca(v).norm();
+        for (const index_t v : {p, y, c}) ok = ok && std::fabs(n2.dot(pca(v))) >= 0.5 * l2 * pca(v).norm();
+        for (const index_t v : {p, c}) ok = ok && (n1.dot(pca(v)) > 0) == (n2.dot(pca(v)) > 0);
+      } else {
+        ok = n1.dot(nt) > 0.5 * l1 * nt.norm() && n2.dot(nt) > 0.5 * l2 * nt.norm();
+      }
+      if (ok) return k;
+    }
+    return -1;
   }
 
   // --- insertion primitives ---
@@ -704,8 +766,14 @@ class FlipMesh {
   // and at b: the angles the mesh already covers there plus the new one stay below 2π, else the
   // new triangle would overlap the mesh (the fold-over flaps seen at a curved rim). Among valid
   // candidates the one seen from p under the widest angle wins (the Delaunay-like choice; ties by
-  // order). Afterwards a crack left at a or b (free angle below `kEarAngle`) is closed by an ear
-  // triangle to the next boundary vertex, when that pair is a neighbourhood-graph edge.
+  // order). The new edges (p, a) and (p, b) must be neighbourhood-graph edges, as every edge of a
+  // correct mesh is: a point far beyond the front, whose neighbours are not in the mesh yet (the
+  // site mesh can stop 10 spacings short of a curved rim), would otherwise attach by a spike 10-15
+  // spacings long onto a short edge, and the points between attach onto the spike's long sides
+  // into a flap folded over the mesh; refused, it waits for a retry round, when its neighbours are
+  // in (the last round, allow_fallback, drops the rule). Afterwards a crack left at a or b (free
+  // angle below `kEarAngle`) is closed by an ear triangle to the next boundary vertex, when that
+  // pair is a neighbourhood-graph edge.
   enum class Attach { ok, refused, foreign };
   Attach attach(index_t t0, int k0, index_t p, std::vector<index_t>& stack, const CsrGraph& graph) {
     constexpr double kTwoPi = 2 * std::numbers::pi, kMargin = 0.05;
@@ -744,6 +812,7 @@ class FlipMesh {
       if (!(((P[b] - P[a]).cross(P[p] - P[a])).dot(nt) < 0)) continue;  // p not beyond (a, b)
       const Vec3 nn = (P[a] - P[b]).cross(P[p] - P[b]);                  // (b, a, p)
       if (!(nn.norm() > 0)) continue;
+      if (!allow_fallback && !(is_graph_edge(graph, p, a) && is_graph_edge(graph, p, b))) continue;
       if (has_pca()) {
         bool ok = true;
         for (const index_t v : {a, b, p}) ok = ok && std::fabs(nn.dot(pca(v))) >= 0.5 * nn.norm() * pca(v).norm();
@@ -1046,7 +1115,9 @@ class FlipMesh {
       ++walk_failures;
       return Insert::failed;
     }
-    if (where == Located::outside) {
+    if (where == Located::outside && boundary_edge_to_split(t, p, k) == k) {
+      split_edge(t, k, p, stack);
+    } else if (where == Located::outside) {
       const Attach a = attach(t, k, p, stack, graph);
       if (a == Attach::foreign) return Insert::deferred;
       if (a == Attach::refused) {
@@ -1084,6 +1155,10 @@ class FlipMesh {
           ++vertex_hits;
           return Insert::failed;
         }
+      }
+      if (small == 0) {
+        const int e = boundary_edge_to_split(t, p, -1);
+        if (e >= 0) small = 1, which = (e + 2) % 3;  // edge slot e is opposite vertex e + 2
       }
       if (small == 1) {
         const index_t u = A[t][(which + 1) % 3];
@@ -1174,8 +1249,9 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   mesh.flip_cap = 64 * n + 4096;
   if (options.delaunay_passes) mesh.global_pass();
   if (normals.size() == 3 * n) store.N = normals;
+  if (boundary.size() == n) store.F = boundary;
   if (options.refine_boundary) {
-    mesh.d.boundary_splits = mesh.refine_boundary(owner, boundary.size() == n ? boundary : std::span<const std::uint8_t>{});
+    mesh.d.boundary_splits = mesh.refine_boundary(owner, boundary.size() == n ? boundary : std::span<const std::uint8_t>{}, graph);
     mesh.d.inserted += mesh.d.boundary_splits;
   }
 
