@@ -209,6 +209,86 @@ TEST(SiteFaces, RimSiteWithBadNormalIsAbsorbed) {
   EXPECT_TRUE(in_mesh);
 }
 
+// A row of sites whose normals are wrong (in the surface's plane) leaves a long narrow hole: its
+// loop runs around the whole row, longer than max_fill_loop, though no point of it is near the
+// sample's front. Such a slit is filled (its patch is narrow and fewer than half of its sites'
+// regions hold a boundary-flagged point), and the row's sites are absorbed: one disk. Found on mesh
+// vertex sets (libcgal-demo's knot1, fandisk), where rows of disagreeing umbrellas left 13-17-site
+// slits and a false boundary loop. The disk's own rim, flagged, is not filled.
+TEST(SiteFaces, LongNarrowSlitInsideTheSampleIsFilled) {
+  mt::Sample s = mt::planar_disk(1.0, 0.05, 0.3);
+  const auto g = mt::radius_graph(s, 1.6 * 0.05);
+  const auto r = mt::regions(g, 3);
+  const auto adj = lfsrecon::site_adjacency(g, r.sites, r.owner);
+  std::vector<std::uint8_t> flags(s.size(), 0);
+  for (std::size_t i = 0; i < s.size(); ++i) flags[i] = s.p(i).norm() > 1.0 - 1.5 * 0.05;
+  std::vector<lfsrecon::index_t> row;
+  for (const lfsrecon::index_t p : adj.sites)
+    if (std::fabs(s.p(p).y()) < 0.1 && std::fabs(s.p(p).x()) < 0.5) row.push_back(p);
+  ASSERT_GE(row.size(), 3u);
+  for (const lfsrecon::index_t p : row) s.normals[3 * p] = 1.0f, s.normals[3 * p + 1] = 0.0f, s.normals[3 * p + 2] = 0.0f;
+  const lfsrecon::SiteFacesOptions defaults;
+  // Without the slit rule the hole stays open: the test input shows the defect.
+  lfsrecon::SiteFacesOptions short_only;
+  short_only.max_fill_loop_narrow = short_only.max_fill_loop;
+  const lfsrecon::SiteMesh before = lfsrecon::site_faces(s.view(), s.normals, adj, flags, short_only);
+  ASSERT_EQ(mt::topo(before.triangles).loops, 2u);
+  bool long_loop = false;
+  for (const auto& loop : before.boundary_loops) long_loop |= loop.size() > defaults.max_fill_loop && loop.size() < 40;
+  ASSERT_TRUE(long_loop);
+  const lfsrecon::SiteMesh mesh = lfsrecon::site_faces(s.view(), s.normals, adj, flags, defaults);
+  const mt::Topo t = mt::topo(mesh.triangles);
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 1);
+  EXPECT_EQ(t.loops, 1u);
+  EXPECT_EQ(t.components, 1u);
+  EXPECT_EQ(mesh.diagnostics.interior_loops, 0u);
+  EXPECT_TRUE(t.consistent);
+  // The same hole with its sites' regions flagged (a real narrow hole's rim) stays open.
+  std::vector<std::uint8_t> rim_flags = flags;
+  for (std::size_t i = 0; i < s.size(); ++i) rim_flags[i] |= std::fabs(s.p(i).y()) < 0.3 && std::fabs(s.p(i).x()) < 0.7;
+  const lfsrecon::SiteMesh kept = lfsrecon::site_faces(s.view(), s.normals, adj, rim_flags, defaults);
+  EXPECT_EQ(mt::topo(kept.triangles).loops, 2u);
+}
+
+// A hole whose loop folds over itself in its Newell plane (here around a strip of sites with wrong
+// normals along 200 degrees of a great circle of the sphere) has no triangulation that is positive
+// in that plane; the fill then asks each patch triangle to face the mesh beside its corners
+// instead. Measured before that second try: the 43-site loop stayed open (euler 1, one loop). Seen
+// on libcgal-demo's mushroom.off (a 10-site hole on the cap's rim) and in the limbs of armadillo,
+// camel and man.
+TEST(SiteFaces, HoleFoldedInItsNewellPlaneIsFilled) {
+  mt::Sample s = mt::sphere(3000);
+  const double h = std::sqrt(4 * std::numbers::pi / 3000.0);
+  const auto g = mt::radius_graph(s, 1.6 * h);
+  const auto r = mt::regions(g, 2);
+  const auto adj = lfsrecon::site_adjacency(g, r.sites, r.owner);
+  const double half_arc = 100.0 * std::numbers::pi / 180.0;
+  std::size_t bad = 0;
+  for (const lfsrecon::index_t p : adj.sites) {
+    const Eigen::Vector3d x = s.p(p);
+    const double ang = std::atan2(x.y(), x.x());
+    if (std::fabs(x.z()) < 0.1 && std::fabs(ang) < half_arc) {
+      // The tangent along the circle: the site's umbrella is built across the surface.
+      s.normals[3 * p] = static_cast<float>(-std::sin(ang));
+      s.normals[3 * p + 1] = static_cast<float>(std::cos(ang));
+      s.normals[3 * p + 2] = 0.0f;
+      ++bad;
+    }
+  }
+  ASSERT_GE(bad, 8u);
+  const std::vector<std::uint8_t> flags(s.size(), 0);  // no boundary anywhere
+  const lfsrecon::SiteMesh mesh = lfsrecon::site_faces(s.view(), s.normals, adj, flags);
+  const mt::Topo t = mt::topo(mesh.triangles);
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 2);
+  EXPECT_EQ(t.loops, 0u);
+  EXPECT_EQ(t.components, 1u);
+  EXPECT_TRUE(t.consistent);
+  EXPECT_TRUE(mesh.orientable);
+  EXPECT_LE(mesh.diagnostics.isolated_sites, bad);
+}
+
 TEST(SiteFaces, DeterministicForAnyThreadCount) {
   const mt::Sample s = mt::sphere(2500);
   const double h = std::sqrt(4 * std::numbers::pi / 2500.0);
@@ -233,6 +313,9 @@ TEST(SiteFaces, RejectsBadSizes) {
   EXPECT_THROW(lfsrecon::site_faces(s.view(), short_normals, adj), lfsrecon::Error);
   std::vector<std::uint8_t> flags(2);
   EXPECT_THROW(lfsrecon::site_faces(s.view(), s.normals, adj, flags), lfsrecon::Error);
+  lfsrecon::SiteFacesOptions bad_slit;
+  bad_slit.max_slit_width = 0;
+  EXPECT_THROW(lfsrecon::site_faces(s.view(), s.normals, adj, {}, bad_slit), lfsrecon::Error);
 }
 
 }  // namespace

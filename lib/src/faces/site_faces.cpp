@@ -123,14 +123,18 @@ double max_angle(const Vec3& a, const Vec3& b, const Vec3& c) {
 // Min-max-angle triangulation of a polygon loop (site-local ids) by O(m^3) dynamic programming.
 // Triangles must be positively oriented in the loop's Newell plane, must not re-create an existing
 // edge as a diagonal, and must not duplicate an existing triangle. Returns false when impossible.
+// `corner_up` (empty, or one vector per loop position): instead of the Newell plane, a triangle
+// must face the sum of its corners' vectors.
 bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>& pos,
-                      const KeyTable& edges, const KeyTable& tri3, std::vector<Triangle>& out) {
+                      const KeyTable& edges, const KeyTable& tri3, std::vector<Triangle>& out,
+                      const std::vector<Vec3>& corner_up = {}) {
   const std::size_t m = loop.size();
   if (m < 3) return false;
   Vec3 nrm = Vec3::Zero();
   for (std::size_t i = 0; i < m; ++i) nrm += pos[loop[i]].cross(pos[loop[(i + 1) % m]]);
   if (!(nrm.norm() > 0)) return false;
   nrm.normalize();
+  const bool per_corner = corner_up.size() == m;
   const double inf = std::numeric_limits<double>::infinity();
   auto diag_ok = [&](std::size_t i, std::size_t j) {
     if (j == i + 1 || (i == 0 && j == m - 1)) return true;  // a loop edge
@@ -138,7 +142,8 @@ bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>&
   };
   auto tri_cost = [&](std::size_t i, std::size_t k, std::size_t j) {
     const Vec3 &a = pos[loop[i]], &b = pos[loop[k]], &c = pos[loop[j]];
-    if ((b - a).cross(c - a).dot(nrm) <= 0) return inf;
+    const Vec3 up = per_corner ? Vec3(corner_up[i] + corner_up[k] + corner_up[j]) : nrm;
+    if ((b - a).cross(c - a).dot(up) <= 0) return inf;
     return max_angle(a, b, c);
   };
   std::vector<double> cost(m * m, inf);
@@ -315,6 +320,8 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     throw Error(ErrorCode::invalid_argument, "site_faces: adjacency graph does not match its site list");
   if (!(options.theta_open_deg > 0 && options.theta_open_deg <= 360 && options.max_circumradius_ratio > 0))
     throw Error(ErrorCode::invalid_argument, "site_faces: theta_open_deg must be in (0, 360], max_circumradius_ratio > 0");
+  if (!(options.max_slit_width > 0 && std::isfinite(options.max_slit_width)))
+    throw Error(ErrorCode::invalid_argument, "site_faces: max_slit_width must be a positive finite number");
   for (const index_t s : adjacency.sites)
     if (s >= n) throw Error(ErrorCode::invalid_argument, "site_faces: a site index is >= the point count");
 
@@ -523,7 +530,17 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     return false;
   };
   auto try_fill = [&](const std::vector<index_t>& loop, std::size_t evidence) {
-    if (loop.size() < 3 || loop.size() > options.max_fill_loop || 2 * evidence >= loop.size()) return;
+    const bool long_loop = loop.size() > options.max_fill_loop;
+    if (loop.size() < 3 || loop.size() > options.max_fill_loop_narrow || 2 * evidence >= loop.size()) return;
+    if (long_loop) {
+      // A real hole's rim lies on the sample front, where the φ stage flags points; a slit the
+      // umbrellas left open lies inside the sample. Open wedges are no evidence at this length (a
+      // coarse site ring around a narrow real hole has few), so the flags alone decide.
+      if (!use_flags) return;
+      std::size_t flagged = 0;
+      for (const index_t s : loop) flagged += site_flag[s];
+      if (2 * flagged >= loop.size()) return;
+    }
     std::vector<index_t> sorted_loop = loop;
     std::sort(sorted_loop.begin(), sorted_loop.end());
     if (std::adjacent_find(sorted_loop.begin(), sorted_loop.end()) != sorted_loop.end()) return;
@@ -536,7 +553,39 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     }
     if (along > 0 && against > 0) return;
     std::vector<Triangle> add;
-    if (!triangulate_loop(loop, pos, edge_tri, tri3, add)) return;
+    if (!triangulate_loop(loop, pos, edge_tri, tri3, add)) {
+      // A loop around a curved patch (a cap's rim) can fold over itself in its Newell plane, and
+      // then no triangulation is positive there. Second try: each patch triangle must face the
+      // mesh beside its corners - the normals of the triangles on the loop edges at each corner,
+      // turned to the patch's traversal (the patch runs along the loop; those triangles against
+      // it when `along` is 0, with it otherwise, and the patch is reversed below).
+      std::vector<Vec3> up(loop.size(), Vec3::Zero());
+      const double sign = along > 0 ? -1.0 : 1.0;
+      for (std::size_t i = 0; i < loop.size(); ++i) {
+        const index_t a = loop[i], b = loop[(i + 1) % loop.size()];
+        const Triangle& t = tris[edge_tri.find(ekey(a, b))];
+        Vec3 nt = (pos[t[1]] - pos[t[0]]).cross(pos[t[2]] - pos[t[0]]);
+        if (!(nt.norm() > 0)) return;
+        nt = sign * nt.normalized();
+        up[i] += nt;
+        up[(i + 1) % loop.size()] += nt;
+      }
+      add.clear();
+      if (!triangulate_loop(loop, pos, edge_tri, tri3, add, up)) return;
+    }
+    if (long_loop) {
+      // Longer than max_fill_loop: only a slit (no patch edge longer than max_slit_width times the
+      // loop's longest edge). A round hole of that many sites is several site spacings across and
+      // the sample resolves it; the rows of disagreeing umbrellas that leave long loops inside the
+      // sample leave narrow ones.
+      double longest = 0;
+      for (std::size_t i = 0; i < loop.size(); ++i)
+        longest = std::max(longest, (pos[loop[i]] - pos[loop[(i + 1) % loop.size()]]).squaredNorm());
+      const double limit = options.max_slit_width * options.max_slit_width * longest;
+      for (const Triangle& t : add)
+        for (int e = 0; e < 3; ++e)
+          if ((pos[t[e]] - pos[t[(e + 1) % 3]]).squaredNorm() > limit) return;
+    }
     ++diag.holes_filled;
     diag.fill_triangles += add.size();
     for (Triangle t : add) {

@@ -22,7 +22,12 @@
 //    of one missing run of wedges at a site, which is well defined even at pinched sites). A loop is
 //    a disagreement hole, and is filled, when it is short (<= max_fill_loop sites) and fewer than
 //    half its corners are boundary evidence (the gap holds an open wedge, and, when φ-stage boundary
-//    flags are given, the site's region holds a flagged point). Filling: min-max-angle dynamic
+//    flags are given, the site's region holds a flagged point). A longer loop (up to
+//    max_fill_loop_narrow sites) is filled only when it is a slit - every edge of its patch at most
+//    max_slit_width times its longest loop edge - and, flags being given, fewer than half its sites'
+//    regions hold a flagged point (rows of disagreeing umbrellas leave such slits on regular mesh
+//    vertex sets, 13-17 sites long on libcgal-demo's knot1 and fandisk; a real narrow hole's rim
+//    is flagged: 0.69 of the sites on mech-holes-shark's, 0-0.24 on those slits). Filling: min-max-angle dynamic
 //    programme over triangulations of the loop, triangles positively oriented in the loop's Newell
 //    plane, never creating an edge that exists; the patch must agree with the BFS orientation of
 //    every triangle on the loop (else the loop runs around a fold and gluing a disk would make the
@@ -53,6 +58,8 @@ struct SiteFacesOptions {
   double theta_open_deg = 150.0;        ///< a wedge wider than this is open (surface boundary)
   double max_circumradius_ratio = 2.0;  ///< wedge open when |cell vertex| > ratio * max(|ab|, |ac|)
   std::size_t max_fill_loop = 12;       ///< longest disagreement hole that is filled
+  std::size_t max_fill_loop_narrow = 48;  ///< longest slit filled (loops longer than max_fill_loop: see above)
+  double max_slit_width = 2.0;            ///< slit: every edge of the patch <= this x the loop's longest edge
   int repair_rounds = 3;                ///< rounds of (pinch removal, fill) after the umbrella fill
 };
 
