@@ -304,31 +304,33 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::size_t input_points) {
   std::vector<std::string> w;
   const SiteFacesDiagnostics& f = d.faces;
+  // unused counts every input point that is no vertex of the mesh; merged duplicates lie on a
+  // vertex and lose nothing, so they do not count here.
+  const std::size_t lost = d.unused - std::min(d.unused, d.duplicates);
   if (f.interior_loops > 0)
     w.push_back(std::to_string(f.interior_loops) + " boundary loop" + (f.interior_loops == 1 ? "" : "s") +
                 " of the mesh where the sample shows no boundary (diagnostics faces.interior_loops; subsample at " +
                 std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
                 "): holes the local rules could not close, as left by noise larger than the spacing, "
                 "undersampling or features sharper than the sampling resolves");
-  if (f.isolated_sites > 0)
+  // Sites without triangles are harmless where the reinsertion covers their surface (measured:
+  // 1-2 such sites on correct meshes of libcgal-demo's mushroom and three_peaks vertices), so they
+  // are named only where points are left out as well.
+  if (f.isolated_sites > 0 && 200 * lost > input_points)
     w.push_back(std::to_string(f.isolated_sites) + " subsample site" + (f.isolated_sites == 1 ? "" : "s") +
                 " in no triangle of the site mesh (diagnostics faces.isolated_sites): the surface near them is "
                 "covered only by the reinsertion, or not at all");
-  if (input_points > 0 && 10 * d.duplicates > input_points) {
+  auto share = [&](std::size_t count) {  // "count of input_points input points (x.y%)"
     char pct[32];
-    std::snprintf(pct, sizeof pct, "%.1f", 100.0 * static_cast<double>(d.duplicates) / static_cast<double>(input_points));
-    w.push_back(std::to_string(d.duplicates) + " of " + std::to_string(input_points) + " input points (" + pct +
-                "%) coincide with another point or lie within rounding of it and were merged (diagnostics "
+    std::snprintf(pct, sizeof pct, "%.1f", 100.0 * static_cast<double>(count) / static_cast<double>(input_points));
+    return std::to_string(count) + " of " + std::to_string(input_points) + " input points (" + pct + "%)";
+  };
+  if (input_points > 0 && 10 * d.duplicates > input_points) {
+    w.push_back(share(d.duplicates) + " coincide with another point or lie within rounding of it and were merged (diagnostics "
                 "duplicates): repeated points, or coordinates stored coarser than the sample's spacing");
   }
-  // unused counts every input point that is no vertex of the mesh; merged duplicates lie on a
-  // vertex and lose nothing, so they do not count here.
-  const std::size_t lost = d.unused - std::min(d.unused, d.duplicates);
   if (input_points > 0 && 200 * lost > input_points) {
-    char pct[32];
-    std::snprintf(pct, sizeof pct, "%.1f", 100.0 * static_cast<double>(lost) / static_cast<double>(input_points));
-    w.push_back(std::to_string(lost) + " of " + std::to_string(input_points) + " input points (" + pct +
-                "%), duplicates not counted, are no vertex of the mesh (diagnostics unused_points, outliers, "
+    w.push_back(share(lost) + ", duplicates not counted, are no vertex of the mesh (diagnostics unused_points, outliers, "
                 "degenerate): outliers, points with a degenerate neighbourhood and points the reinsertion "
                 "could not place");
   }

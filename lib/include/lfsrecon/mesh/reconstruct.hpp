@@ -105,7 +105,8 @@ struct Reconstruction {
 /// The warnings of a reconstruction of `input_points` points from its diagnostics (pure; O(1)).
 /// Rules: faces.interior_loops > 0 after the subsample was refined as far as adaptive_hops goes
 /// (loops without boundary evidence: what a sample too noisy, too sparse or too sharp for its
-/// spacing leaves, e.g. Gaussian noise of 2 spacings on a sphere); faces.isolated_sites > 0; more
+/// spacing leaves, e.g. Gaussian noise of 2 spacings on a sphere); faces.isolated_sites > 0 where
+/// points are left out too (the reinsertion covers such sites on correct meshes); more
 /// than 10% of the points merged as duplicates (e.g. coordinates stored coarser than the spacing:
 /// a unit sphere moved to 1e15, where a double's step is 0.125); more than 0.5% of the points
 /// unused, merged duplicates not counted (the fixtures leave at most 0.11%
