@@ -13,8 +13,11 @@
 //   * beyond a boundary edge: a new boundary triangle (grows the mesh to the true boundary: the
 //     site mesh stops short of it), on the edge near the walk's exit that p sees under the widest
 //     angle among those where the triangle fits into the free angle at both ends (no overlap) and
-//     agrees with the PCA normals; a crack left at a boundary vertex (free angle < 60 degrees) is
-//     closed by an ear along a graph edge;
+//     agrees with the PCA normals, and whose two new edges are neighbourhood-graph edges (else p
+//     waits for a retry round, when its neighbours are in; the last round drops that rule); a crack
+//     left at a boundary vertex (free angle < 60 degrees) is closed by an ear along a graph edge.
+//     Where p lies over the middle of a boundary edge, just beyond it or (flagged by the φ stage)
+//     just inside it, it splits that edge instead, so the chord leaves the boundary;
 //   * on an existing vertex (exact duplicate): skipped, counted; p above a vertex of the coarse mesh
 //     (its projection misses every adjacent triangle, the normal cone of a convex vertex): the
 //     adjacent triangle with the largest smallest barycentric coordinate takes it.
@@ -33,6 +36,10 @@
 // Splits, attachments and flips keep the mesh an oriented manifold (the site mesh is re-oriented
 // breadth-first from its first triangle in key order, which keeps the orientation of an orientable
 // component), the Euler characteristic and the number of boundary loops unchanged.
+//
+// Before the insertions every boundary chord of the site mesh is split by the unplaced point of
+// the nearby Voronoi regions (its ends' and their graph neighbours') farthest beyond its middle,
+// recursively, so the boundary follows the sample's front while the site triangles are fat.
 //
 // Order: points sorted by (Morton code of the site, hop, point key) - region by region, centre
 // out; code and keys come from the coordinates, so the input order does not matter. Region-parallel
