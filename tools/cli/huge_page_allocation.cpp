@@ -34,8 +34,8 @@ constexpr std::size_t huge_advice_from = std::size_t{2} << 20;
 // The stages free big arrays that the next stage allocates again: blocks up to 32 MiB (glibc's
 // largest mmap threshold) come from the heap instead of fresh mappings, and freed heap memory is
 // not trimmed, so a later allocation reuses pages that are already faulted in. Measured (1e6 torus,
-// 2 threads, 3 alternating runs): system time 0.42-0.62 -> 0.34-0.53 s, wall 2.54-2.68 -> 2.47-2.54 s,
-// peak RSS 268-272 -> 272 MB.
+// 2 threads, 3 runs each, the same settings through GLIBC_TUNABLES alternating with none): system
+// time 0.42-0.62 -> 0.34-0.53 s, wall 2.54-2.68 -> 2.47-2.54 s, peak RSS 268-272 -> 272 MB.
 const bool heap_tuned = [] {
   (void)mallopt(M_MMAP_THRESHOLD, 32 << 20);
   (void)mallopt(M_TRIM_THRESHOLD, 1 << 30);
