@@ -512,6 +512,35 @@ class FlipMesh {
     return peeled;
   }
 
+  // Boundary edge slot k of t = (x, y, c) measured in t's plane: the edge vector e, the in-plane
+  // direction out of the mesh (away from c). refine_boundary and boundary_edge_to_split both ask
+  // whether a front point should split the edge.
+  struct EdgeFrame {
+    index_t x = 0, y = 0, c = 0;
+    Vec3 px, e, out, nt;
+    double len = 0, out_len = 0;
+    // q projects onto the middle 60% of the edge and lies beyond it by less than half its length,
+    // or (flagged by the φ stage) inside it by less than a quarter; `beyond`: its signed distance
+    // out of the edge.
+    bool takes(const Vec3& q, bool flagged, double& beyond) const {
+      constexpr double kMiddle = 0.2, kInside = 0.25;
+      const Vec3 dv = q - px;
+      const double s = dv.dot(e) / (len * len);
+      beyond = dv.dot(out) / out_len;
+      return s > kMiddle && s < 1 - kMiddle && beyond < 0.5 * len && (beyond > 0 || (flagged && beyond > -kInside * len));
+    }
+  };
+  bool edge_frame(index_t t, int k, EdgeFrame& f) const {
+    f.x = T[t][k], f.y = T[t][(k + 1) % 3], f.c = T[t][(k + 2) % 3];
+    f.px = P[f.x];
+    f.e = P[f.y] - f.px;
+    f.nt = normal(t);
+    f.out = f.e.cross(f.nt);
+    if (f.out.dot(P[f.c] - f.px) > 0) f.out = -f.out;
+    f.len = f.e.norm(), f.out_len = f.out.norm();
+    return f.len > 0 && f.out_len > 0;
+  }
+
   // Boundary refinement before the insertions. A boundary edge (x, y) of the site mesh is a chord
   // of the surface's boundary, often 10-20 spacings long; inserted later, the points beyond it
   // attach one by one and leave the chord inside a stack of slivers that lies off a curved
@@ -556,20 +585,16 @@ class FlipMesh {
       for (int k = 0; k < 3; ++k)
         if (A[t][k] == invalid_index) work.emplace_back(static_cast<index_t>(t), k);
     std::reverse(work.begin(), work.end());  // popped from the back: triangle order
-    constexpr double kMiddle = 0.2;           // v projects onto the middle 60% of the edge
-    constexpr double kInside = 0.25;          // how far inside a flagged point may lie, in edge lengths
     std::size_t splits = 0;
     std::vector<index_t> sites;  // the regions searched for one edge (reused)
     while (!work.empty()) {
       const auto [t, k] = work.back();
       work.pop_back();
       if (A[t][k] != invalid_index) continue;
-      const index_t x = T[t][k], y = T[t][(k + 1) % 3], c = T[t][(k + 2) % 3];
-      const Vec3 e = P[y] - P[x], nt = normal(t);
-      Vec3 out = e.cross(nt);
-      if (out.dot(P[c] - P[x]) > 0) out = -out;
-      const double len = e.norm(), out_len = out.norm();
-      if (!(len > 0 && out_len > 0)) continue;
+      EdgeFrame f;
+      if (!edge_frame(t, k, f)) continue;
+      const index_t x = f.x, y = f.y, c = f.c;
+      const Vec3& nt = f.nt;
       index_t best = invalid_index;
       double best_off = std::numeric_limits<double>::infinity();
       sites.clear();
@@ -584,11 +609,9 @@ class FlipMesh {
         for (index_t i = region_start[site]; i < region_start[site + 1]; ++i) {
           const index_t v = region_points[i];
           if (vt[v] != invalid_index) continue;
-          const Vec3 dv = P[v] - P[x];
-          const double s = dv.dot(e) / (len * len), beyond = dv.dot(out) / out_len;
-          const bool inside_ok = !flagged.empty() && flagged[v] && beyond > -kInside * len;
-          if (!(s > kMiddle && s < 1 - kMiddle && (beyond > 0 || inside_ok) && beyond < 0.5 * len)) continue;
-          if (std::fabs(dv.dot(nt)) > 0.5 * len * nt.norm()) continue;  // far off t's plane
+          double beyond = 0;
+          if (!f.takes(P[v], !flagged.empty() && flagged[v], beyond)) continue;
+          if (std::fabs((P[v] - P[x]).dot(nt)) > 0.5 * f.len * nt.norm()) continue;  // far off t's plane
           const double off = -beyond;
           if (off < best_off || (off == best_off && coord_less(v, best))) best_off = off, best = v;
         }
@@ -637,18 +660,13 @@ class FlipMesh {
   int boundary_edge_to_split(index_t t, index_t p, int only) const {
     const bool flagged = !F.empty() && F[p];
     if (!flagged && only < 0) return -1;
-    constexpr double kMiddle = 0.2, kInside = 0.25;  // as in refine_boundary
     for (int k = 0; k < 3; ++k) {
       if (A[t][k] != invalid_index || (only >= 0 && k != only)) continue;
-      const index_t x = T[t][k], y = T[t][(k + 1) % 3], c = T[t][(k + 2) % 3];
-      const Vec3 e = P[y] - P[x], nt = normal(t);
-      Vec3 out = e.cross(nt);
-      if (out.dot(P[c] - P[x]) > 0) out = -out;
-      const double len = e.norm(), out_len = out.norm();
-      if (!(len > 0 && out_len > 0)) continue;
-      const Vec3 dv = P[p] - P[x];
-      const double s = dv.dot(e) / (len * len), beyond = dv.dot(out) / out_len;
-      if (!(s > kMiddle && s < 1 - kMiddle && beyond < 0.5 * len && (beyond > 0 || (flagged && beyond > -kInside * len)))) continue;
+      EdgeFrame f;
+      double beyond = 0;
+      if (!edge_frame(t, k, f) || !f.takes(P[p], flagged, beyond)) continue;
+      const index_t x = f.x, y = f.y, c = f.c;
+      const Vec3& nt = f.nt;
       const Vec3 n1 = (P[p] - P[x]).cross(P[c] - P[x]), n2 = (P[y] - P[p]).cross(P[c] - P[p]);
       const double l1 = n1.norm(), l2 = n2.norm();
       if (!(l1 > 0 && l2 > 0)) continue;
