@@ -164,15 +164,13 @@ struct Builder {
   return ex * ex + ey * ey + ez * ez;
 }
 
-// FindPairs over the tree; `emit(la, lb)` receives each near leaf pair once (la < lb) and
-// returns false to abandon the traversal (the buffered pass when its budget is spent).
+// FindPairs over the tree; `emit(la, lb)` receives each near leaf pair once (la < lb).
 template <typename Emit>
 struct PairFinder {
   const FstNode* nodes;
   double c2;
   std::size_t cutoff;
   Emit emit;
-  std::atomic<bool>* abandoned;
 
   [[nodiscard]] bool separated(const FstNode& a, const FstNode& b) const noexcept {
     return box_distance2(a, b) > c2 * std::max(diam2(a), diam2(b));
@@ -183,10 +181,9 @@ struct PairFinder {
     const FstNode& b = nodes[ib];
     if (separated(a, b)) return;
     if (a.is_leaf() && b.is_leaf()) {
-      if (!emit(std::min(a.right, b.right), std::max(a.right, b.right))) abandoned->store(true, std::memory_order_relaxed);
+      emit(std::min(a.right, b.right), std::max(a.right, b.right));
       return;
     }
-    if (abandoned->load(std::memory_order_relaxed)) return;
     const bool split_a = b.is_leaf() || (!a.is_leaf() && diam2(a) >= diam2(b));
     const index_t s = split_a ? ia : ib;
     const index_t other = split_a ? ib : ia;
@@ -201,7 +198,7 @@ struct PairFinder {
 
   void visit(index_t u) const {
     const FstNode& node = nodes[u];
-    if (node.is_leaf() || abandoned->load(std::memory_order_relaxed)) return;
+    if (node.is_leaf()) return;
     if (node.size() >= cutoff) {
       tbb::parallel_invoke([&] { visit(node.left); }, [&] { visit(node.right); },
                            [&] { find(node.left, node.right); });
@@ -214,8 +211,8 @@ struct PairFinder {
 };
 
 template <typename Emit>
-void find_pairs(const FairSplitTree& tree, double c2, std::size_t cutoff, Emit emit, std::atomic<bool>& abandoned) {
-  const PairFinder<Emit> finder{tree.nodes.data(), c2, std::max<std::size_t>(cutoff, 1), emit, &abandoned};
+void find_pairs(const FairSplitTree& tree, double c2, std::size_t cutoff, Emit emit) {
+  const PairFinder<Emit> finder{tree.nodes.data(), c2, std::max<std::size_t>(cutoff, 1), emit};
   finder.visit(0);
 }
 
@@ -305,77 +302,64 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
   const double half = separation / 2;
   const double c2 = half * half;
 
-  // Pass 1 buffers the pairs while they fit the budget: a CSR needs the row lengths before it
-  // can be filled, so the pairs are held twice for a moment (8 bytes each in the buffers, 8 in
-  // the rows). On a surface that is ~0.5 pairs per point; in a volume ~2.3 (a leaf has ~110 near
-  // partners), which would take the peak past the 64 bytes per point the kNN allows beside its
-  // output. Past the budget the pass is abandoned and two traversals replace it, one counting, one
-  // writing each pair straight into its rows: one traversal more (~10% of the kNN's time in a
-  // volume), no buffers.
+  // The pass counts every leaf's pairs (thread-local rows: a few hundred kB) and buffers the pairs
+  // while they fit the budget. A CSR needs the row lengths before it can be filled, so buffered
+  // pairs are held twice for a moment (8 bytes each in the buffers, 8 in the rows). On a surface
+  // that is ~0.5 pairs per point; in a volume ~2.3 (a leaf has ~110 near partners), which would take
+  // the peak past the 64 bytes per point the kNN allows beside its output. Past the budget the pass
+  // only counts, the buffers are dropped, and a second traversal writes each pair straight into its
+  // rows (measured, 1e6 uniform cube, 2 threads: 394 ms with unlimited buffers, 656 ms when the
+  // pass was abandoned at the budget and two more traversals counted and filled).
   const auto budget_pairs = static_cast<std::size_t>(
       std::max(0.0, buffer_bytes_per_point) * static_cast<double>(tree.perm.size()) / sizeof(std::uint64_t));
   std::atomic<std::size_t> buffered{0};
-  std::atomic<bool> abandoned{false};
+  std::atomic<bool> over{false};
   {
     tbb::enumerable_thread_specific<PairChunks> buffers;
-    find_pairs(
-        tree, c2, parallel_cutoff,
-        [&](index_t la, index_t lb) {
-          PairChunks& pc = buffers.local();
-          if (pc.fill == PairChunks::kPairs) {
-            if (buffered.fetch_add(PairChunks::kPairs, std::memory_order_relaxed) + PairChunks::kPairs > budget_pairs)
-              return false;
-            pc.chunks.push_back(std::make_unique_for_overwrite<std::uint64_t[]>(PairChunks::kPairs));
-            pc.fill = 0;
-          }
-          pc.chunks.back()[pc.fill++] = (static_cast<std::uint64_t>(la) << 32) | lb;
-          return true;
-        },
-        abandoned);
-    if (!abandoned.load()) {
-      const auto each_pair = [&](auto&& f) {
-        for (const PairChunks& pc : buffers)
-          for (std::size_t c = 0; c < pc.chunks.size(); ++c) {
-            const std::size_t m = c + 1 == pc.chunks.size() ? pc.fill : PairChunks::kPairs;
-            for (std::size_t i = 0; i < m; ++i) f(pc.chunks[c][i]);
-          }
-      };
-      each_pair([&](std::uint64_t p) {
-        ++np.offsets[(p >> 32) + 1];
-        ++np.offsets[(p & 0xffffffffu) + 1];
-      });
-      for (std::size_t a = 0; a < leaves; ++a) np.offsets[a + 1] += np.offsets[a];
-      np.partners.resize(np.offsets[leaves]);
+    tbb::enumerable_thread_specific<std::vector<index_t>> counts(std::vector<index_t>(leaves + 1, 0));
+    find_pairs(tree, c2, parallel_cutoff, [&](index_t la, index_t lb) {
+      std::vector<index_t>& cnt = counts.local();
+      ++cnt[la + 1];
+      ++cnt[lb + 1];
+      if (over.load(std::memory_order_relaxed)) return;
+      PairChunks& pc = buffers.local();
+      if (pc.fill == PairChunks::kPairs) {
+        if (buffered.fetch_add(PairChunks::kPairs, std::memory_order_relaxed) + PairChunks::kPairs > budget_pairs) {
+          over.store(true, std::memory_order_relaxed);
+          return;
+        }
+        pc.chunks.push_back(std::make_unique_for_overwrite<std::uint64_t[]>(PairChunks::kPairs));
+        pc.fill = 0;
+      }
+      pc.chunks.back()[pc.fill++] = (static_cast<std::uint64_t>(la) << 32) | lb;
+    });
+    for (const std::vector<index_t>& cnt : counts)
+      for (std::size_t a = 1; a <= leaves; ++a) np.offsets[a] += cnt[a];
+    counts.clear();
+    for (std::size_t a = 0; a < leaves; ++a) np.offsets[a + 1] += np.offsets[a];
+    if (over.load()) buffers.clear();  // before the rows are allocated
+    np.partners.resize(np.offsets[leaves]);
+    if (!over.load()) {
       std::vector<index_t> cursor(np.offsets.begin(), np.offsets.end() - 1);
-      each_pair([&](std::uint64_t p) {
-        const auto a = static_cast<index_t>(p >> 32), b = static_cast<index_t>(p & 0xffffffffu);
-        np.partners[cursor[a]++] = b;
-        np.partners[cursor[b]++] = a;
-      });
+      for (const PairChunks& pc : buffers)
+        for (std::size_t c = 0; c < pc.chunks.size(); ++c) {
+          const std::size_t m = c + 1 == pc.chunks.size() ? pc.fill : PairChunks::kPairs;
+          for (std::size_t i = 0; i < m; ++i) {
+            const std::uint64_t p = pc.chunks[c][i];
+            const auto la = static_cast<index_t>(p >> 32), lb = static_cast<index_t>(p & 0xffffffffu);
+            np.partners[cursor[la]++] = lb;
+            np.partners[cursor[lb]++] = la;
+          }
+        }
     }
   }
-  if (abandoned.load()) {
+  if (over.load()) {
     // Rows are filled in schedule order here; the sort below makes them deterministic.
-    std::atomic<bool> never{false};
-    find_pairs(
-        tree, c2, parallel_cutoff,
-        [&](index_t la, index_t lb) {
-          std::atomic_ref<index_t>(np.offsets[la + 1]).fetch_add(1, std::memory_order_relaxed);
-          std::atomic_ref<index_t>(np.offsets[lb + 1]).fetch_add(1, std::memory_order_relaxed);
-          return true;
-        },
-        never);
-    for (std::size_t a = 0; a < leaves; ++a) np.offsets[a + 1] += np.offsets[a];
-    np.partners.resize(np.offsets[leaves]);
     std::vector<index_t> cursor(np.offsets.begin(), np.offsets.end() - 1);
-    find_pairs(
-        tree, c2, parallel_cutoff,
-        [&](index_t la, index_t lb) {
-          np.partners[std::atomic_ref<index_t>(cursor[la]).fetch_add(1, std::memory_order_relaxed)] = lb;
-          np.partners[std::atomic_ref<index_t>(cursor[lb]).fetch_add(1, std::memory_order_relaxed)] = la;
-          return true;
-        },
-        never);
+    find_pairs(tree, c2, parallel_cutoff, [&](index_t la, index_t lb) {
+      np.partners[std::atomic_ref<index_t>(cursor[la]).fetch_add(1, std::memory_order_relaxed)] = lb;
+      np.partners[std::atomic_ref<index_t>(cursor[lb]).fetch_add(1, std::memory_order_relaxed)] = la;
+    });
   }
   // Rows sorted by (box distance, leaf id): deterministic, and lets the kNN kernel stop at the
   // first partner whose box is beyond every query's current k-th distance.
