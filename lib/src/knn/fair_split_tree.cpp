@@ -1,8 +1,9 @@
 // Fair split tree build and near-pair generation (see lfsrecon/knn/fair_split_tree.hpp for the
 // contract and the separation argument). Build: O(n) per tree level, parallel_invoke above the
 // cutoff; node ids are assigned from per-subtree capacities (not by an atomic counter), so the
-// node array is identical for any thread count. Near pairs: parallel FindPairs into thread-local
-// buffers, then a CSR whose rows are sorted, so the result is schedule-independent.
+// node array is identical for any thread count. Near pairs: parallel FindPairs counting each
+// leaf's pairs and buffering them up to a memory budget (else a second traversal fills the rows),
+// then a CSR whose rows are sorted, so the result is schedule-independent.
 #include "lfsrecon/knn/fair_split_tree.hpp"
 
 #include <algorithm>
