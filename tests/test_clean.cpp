@@ -54,6 +54,26 @@ Pts sphere_sample(std::size_t n, std::uint64_t seed = 3) {
 
 KnnResult knn16(const Pts& p) { return all_knn(p.view(), KnnOptions{}); }
 
+// Extreme scales: at 1e-200 every squared distance underflowed to 0 (4999 of 5000 points merged
+// as duplicates), at 1e200 the tolerances overflowed (inf <= inf). The cleaning runs on an exactly
+// scaled copy: the same verdicts as at scale 1, the kept coordinates the input's.
+TEST(CleanPoints, ExtremeScalesGiveTheUnscaledVerdicts) {
+  const Pts ref = sphere_sample(5000);
+  const CleanResult base = clean_points(ref.view(), KnnOptions{}, CleanOptions{});
+  for (const double s : {1e200, 1e-200}) {
+    Pts p = ref;
+    for (double& c : p.xyz) c *= s;
+    const CleanResult r = clean_points(p.view(), KnnOptions{}, CleanOptions{});
+    EXPECT_EQ(r.duplicates, base.duplicates) << s;
+    EXPECT_EQ(r.outliers, base.outliers) << s;
+    EXPECT_EQ(r.kept, base.kept) << s;
+    const PointView kept = r.kept_points(p.view());
+    ASSERT_EQ(kept.size(), r.kept.size());
+    for (std::size_t j = 0; j < kept.size(); ++j)
+      for (int d = 0; d < 3; ++d) ASSERT_EQ(kept.coord(j, d), p.view().coord(r.kept[j], d));
+  }
+}
+
 TEST(ExactDuplicates, NoTwinsAllocatesNothing) {
   const Pts p = grid(30, 0.1);
   const DuplicateClasses d = exact_duplicates(p.view());

@@ -254,6 +254,27 @@ TEST(NeighbourhoodGraph, FarFromOriginEqualsBruteForce) {
   expect_same_graph(neighbourhood_graph(pv, phi, nullptr, {2.5, EdgeRule::max}).graph, got.graph);
 }
 
+// Extreme scales: at 2^±660 the squared radii overflow to inf (every kNN pair and every ball an
+// edge: inf <= inf, the complete graph) or underflow to 0. The graph is built on an exactly scaled
+// copy, so it is the unscaled graph, edge for edge.
+TEST(NeighbourhoodGraph, ExtremeScalesGiveTheUnscaledGraph) {
+  const std::size_t n = 3000;
+  const auto xyz = sphere_points(n, 81);
+  const auto phi = varying_phi(n, 0.6 / std::sqrt(static_cast<double>(n)), 82, false);
+  const KnnResult knn = brute_knn(xyz, 8);
+  const auto ref = neighbourhood_graph(PointView(xyz.data(), n), phi, &knn, {2.5, EdgeRule::max});
+  for (const double s : {0x1p660, 0x1p-660}) {
+    std::vector<double> sx = xyz, sphi = phi;
+    for (double& c : sx) c *= s;
+    for (double& v : sphi) v *= s;
+    KnnResult sk = knn;
+    for (double& d : sk.dist2) d *= s * s;  // inf or 0, as a kNN at this scale would give
+    const auto got = neighbourhood_graph(PointView(sx.data(), n), sphi, &sk, {2.5, EdgeRule::max});
+    expect_same_graph(got.graph, ref.graph);
+    expect_same_graph(neighbourhood_graph(PointView(sx.data(), n), sphi, nullptr, {2.5, EdgeRule::max}).graph, ref.graph);
+  }
+}
+
 // The graph relies on the kNN distances only as a shortcut ("closer than the last entry, hence in
 // the row") and checks them against the points: wrong distances must not change the graph.
 TEST(NeighbourhoodGraph, WrongKnnDistancesDoNotChangeTheGraph) {

@@ -450,6 +450,39 @@ TEST_P(ScaleTest, PowerOfTwoScaleScalesPhiExactly) {
 // underflowed to 0 before reconstruct scaled such inputs: an empty mesh); 1e±160 likewise.
 INSTANTIATE_TEST_SUITE_P(Robustness, ScaleTest, ::testing::Values(1e-6, 1e6, 1e-160, 1e160, 1e-300, 1e300));
 
+// The working scale is chosen from a subsample picked by coordinate hash, so the input order does
+// not change it (picked by index stride it did: 2 of 41 shuffled cubes at ~1e200 scaled by a
+// different power of two, and the subsample's priorities, which hash the scaled bits, changed the
+// mesh). The same sphere at scale 1 is the control.
+TEST(Robustness, ExtremeScaleMeshDoesNotDependOnInputOrder) {
+  for (const double s : {1.0, 1.889e200, 3.1e-200}) {
+    Pts p = sphere(8000);
+    for (double& c : p.xyz) c *= s;
+    Pts q;
+    std::vector<index_t> perm(p.size());  // q's point j is p's point perm[j]
+    for (std::size_t i = 0; i < perm.size(); ++i) perm[i] = static_cast<index_t>((i * 2654435761ULL) % p.size());
+    std::vector<index_t> check = perm;
+    std::sort(check.begin(), check.end());
+    ASSERT_EQ(std::adjacent_find(check.begin(), check.end()), check.end());  // 2654435761 coprime to 8000
+    for (const index_t i : perm) q.add({p.xyz[3 * i], p.xyz[3 * i + 1], p.xyz[3 * i + 2]});
+    const Outcome a = run(p), b = run(q);
+    std::vector<std::array<index_t, 3>> ta, tb;
+    for (std::size_t t = 0; t < a.r.mesh.triangle_count(); ++t) {
+      std::array<index_t, 3> v{a.r.mesh.triangles[3 * t], a.r.mesh.triangles[3 * t + 1], a.r.mesh.triangles[3 * t + 2]};
+      std::sort(v.begin(), v.end());
+      ta.push_back(v);
+    }
+    for (std::size_t t = 0; t < b.r.mesh.triangle_count(); ++t) {
+      std::array<index_t, 3> v{perm[b.r.mesh.triangles[3 * t]], perm[b.r.mesh.triangles[3 * t + 1]], perm[b.r.mesh.triangles[3 * t + 2]]};
+      std::sort(v.begin(), v.end());
+      tb.push_back(v);
+    }
+    std::sort(ta.begin(), ta.end());
+    std::sort(tb.begin(), tb.end());
+    EXPECT_EQ(ta, tb) << "scale " << s;
+  }
+}
+
 // A unit sphere moved to 1e15, where consecutive doubles are 0.125 apart: the input itself has lost
 // the sample (most points collapse onto a few grid nodes). No mesh can be right; the result must
 // be valid and say why it is empty.

@@ -83,6 +83,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include "lfsrecon/core/error.hpp"
+#include "../core/working_scale.hpp"
 
 namespace lfsrecon {
 namespace detail {
@@ -450,6 +451,15 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
 }
 
 CleanResult clean_points(const PointView& points, const KnnOptions& knn_options, const CleanOptions& options) {
+  if (const int e = detail::working_scale_exponent(points); e != 0) {
+    // Squared distances would overflow (inf <= inf: every neighbour a duplicate) or underflow
+    // (core/working_scale.hpp): the cleaning of an exactly scaled copy, its lengths scaled back.
+    const std::vector<double> xyz = detail::scaled_copy(points, e);
+    CleanResult r = clean_points(PointView(xyz.data(), points.size()), knn_options, options);
+    for (double& c : r.xyz) c = std::ldexp(c, e);
+    for (double& d : r.knn.dist2) d = std::ldexp(d, 2 * e);
+    return r;
+  }
   CleanResult res;
   const std::size_t n = points.size();
   res.role.assign(n, PointRole::kept);

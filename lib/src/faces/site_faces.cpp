@@ -531,7 +531,9 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
   };
   auto try_fill = [&](const std::vector<index_t>& loop, std::size_t evidence) {
     const bool long_loop = loop.size() > options.max_fill_loop;
-    if (loop.size() < 3 || loop.size() > options.max_fill_loop_narrow || 2 * evidence >= loop.size()) return;
+    if (loop.size() < 3 || loop.size() > std::max(options.max_fill_loop, options.max_fill_loop_narrow) ||
+        2 * evidence >= loop.size())
+      return;
     if (long_loop) {
       // A real hole's rim lies on the sample front, where the φ stage flags points; a slit the
       // umbrellas left open lies inside the sample. Open wedges are no evidence at this length (a

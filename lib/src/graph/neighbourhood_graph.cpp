@@ -24,6 +24,7 @@
 
 #include "lfsrecon/core/error.hpp"
 #include "../core/memory_layout.hpp"
+#include "../core/working_scale.hpp"
 
 
 namespace lfsrecon {
@@ -304,6 +305,16 @@ NeighbourhoodGraph neighbourhood_graph(const PointView& points, std::span<const 
   }
   if (n >= static_cast<std::size_t>(invalid_index)) {
     throw Error(ErrorCode::resource, "neighbourhood_graph: more points than index_t can address");
+  }
+  if (const int e = working_scale_exponent(points); e != 0) {
+    // Squared radii would overflow (every pair an edge: inf <= inf) or underflow (core/working_scale.hpp):
+    // the graph of an exactly scaled copy, φ and the rows' distances scaled with it.
+    const std::vector<double> xyz = scaled_copy(points, e);
+    std::vector<double> scaled_phi(phi.begin(), phi.end());
+    for (double& v : scaled_phi) v = std::ldexp(v, -e);
+    if (knn == nullptr) return neighbourhood_graph(PointView(xyz.data(), n), scaled_phi, nullptr, options);
+    const KnnResult scaled_knn = rescaled_knn(*knn, xyz);
+    return neighbourhood_graph(PointView(xyz.data(), n), scaled_phi, &scaled_knn, options);
   }
   if (knn != nullptr && knn->k == 0) knn = nullptr;
   if (knn != nullptr && (knn->size() != n || (!knn->dist2.empty() && knn->dist2.size() != knn->indices.size()))) {

@@ -696,21 +696,7 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
     // (core/working_scale.hpp): φ of an exactly scaled copy, its rows' distances recomputed there
     // (the given ones may be inf or 0), lengths scaled back.
     const std::vector<double> xyz = detail::scaled_copy(points, e);
-    KnnResult scaled_knn;
-    scaled_knn.k = knn.k;
-    scaled_knn.indices = knn.indices;
-    scaled_knn.dist2.resize(knn.indices.size());
-    for (std::size_t i = 0; i < n; ++i)
-      for (std::size_t j = 0; j < knn.k; ++j) {
-        const index_t q = knn.indices[i * knn.k + j];
-        double d2 = knn.dist2[i * knn.k + j];
-        if (q != invalid_index && q < n) {
-          const double dx = xyz[3 * i] - xyz[3 * q], dy = xyz[3 * i + 1] - xyz[3 * q + 1], dz = xyz[3 * i + 2] - xyz[3 * q + 2];
-          d2 = dx * dx + dy * dy + dz * dz;
-        }
-        scaled_knn.dist2[i * knn.k + j] = d2;
-      }
-    LfsResult r = estimate_lfs(PointView(xyz.data(), n), scaled_knn, options);
+    LfsResult r = estimate_lfs(PointView(xyz.data(), n), detail::rescaled_knn(knn, xyz), options);
     for (double& v : r.phi) v = std::ldexp(v, e);
     for (double& v : r.front_distance) v = std::ldexp(v, e);
     return r;

@@ -330,9 +330,9 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
                 "duplicates): repeated points, or coordinates stored coarser than the sample's spacing");
   }
   if (input_points > 0 && 200 * lost > input_points) {
-    w.push_back(share(lost) + ", duplicates not counted, are no vertex of the mesh (diagnostics unused_points, outliers, "
-                "degenerate): outliers, points with a degenerate neighbourhood and points the reinsertion "
-                "could not place");
+    w.push_back(share(lost) + ", duplicates not counted, are no vertex of the mesh (diagnostics unused_points, "
+                "non_finite, outliers, degenerate): non-finite coordinates, outliers, points with a degenerate "
+                "neighbourhood and points the reinsertion could not place");
   }
   return w;
 }

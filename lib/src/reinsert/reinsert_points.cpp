@@ -387,24 +387,21 @@ class FlipMesh {
   // non-graph edges (their count, not n).
   std::size_t repair_long_edges(const CsrGraph& graph, std::span<const float> normals) {
     if (normals.size() != 3 * P.size()) return 0;
-    auto is_graph_edge = [&](index_t a, index_t b) {
-      const auto row = graph.neighbours_of(a);
-      return std::binary_search(row.begin(), row.end(), b);
-    };
+    auto is_edge = [&](index_t a, index_t b) { return is_graph_edge(graph, a, b); };
     auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
     std::vector<std::pair<index_t, int>> queue =
-        interior_edges_where([&](index_t t, int k) { return !is_graph_edge(T[t][k], T[t][(k + 1) % 3]); });
+        interior_edges_where([&](index_t t, int k) { return !is_edge(T[t][k], T[t][(k + 1) % 3]); });
     std::size_t flips = 0;
     for (std::size_t q = 0; q < queue.size(); ++q) {
       const auto [t, k] = queue[q];
       const index_t u = A[t][k];
       if (u == invalid_index) continue;
       const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
-      if (is_graph_edge(x, y)) continue;
+      if (is_edge(x, y)) continue;
       const int ku = slot_of_edge(u, x, y);
       if (ku < 0 || T[u][ku] == x) continue;  // orientation seam: leave it
       const index_t w = T[u][(ku + 2) % 3];
-      if (w == p || !is_graph_edge(p, w) || has_edge(p, w)) continue;
+      if (w == p || !is_edge(p, w) || has_edge(p, w)) continue;
       Vec3 n = nrm(x);
       for (const index_t v : {y, p, w}) n += nrm(v).dot(n) < 0 ? -nrm(v) : nrm(v);
       if (!(n.norm() > 0)) continue;
@@ -519,15 +516,16 @@ class FlipMesh {
     index_t x = 0, y = 0, c = 0;
     Vec3 px, e, out, nt;
     double len = 0, out_len = 0;
-    // q projects onto the middle 60% of the edge and lies beyond it by less than half its length,
-    // or (flagged by the φ stage) inside it by less than a quarter; `beyond`: its signed distance
-    // out of the edge.
+    // q projects onto the middle 60% of the edge, lies beyond it by less than half its length, or
+    // (flagged by the φ stage) inside it by less than a quarter, and is not far off t's plane (by
+    // more than half the edge); `beyond`: its signed distance out of the edge.
     bool takes(const Vec3& q, bool flagged, double& beyond) const {
       constexpr double kMiddle = 0.2, kInside = 0.25;
       const Vec3 dv = q - px;
       const double s = dv.dot(e) / (len * len);
       beyond = dv.dot(out) / out_len;
-      return s > kMiddle && s < 1 - kMiddle && beyond < 0.5 * len && (beyond > 0 || (flagged && beyond > -kInside * len));
+      return s > kMiddle && s < 1 - kMiddle && beyond < 0.5 * len && (beyond > 0 || (flagged && beyond > -kInside * len)) &&
+             std::fabs(dv.dot(nt)) <= 0.5 * len * nt.norm();
     }
   };
   bool edge_frame(index_t t, int k, EdgeFrame& f) const {
@@ -611,7 +609,6 @@ class FlipMesh {
           if (vt[v] != invalid_index) continue;
           double beyond = 0;
           if (!f.takes(P[v], !flagged.empty() && flagged[v], beyond)) continue;
-          if (std::fabs((P[v] - P[x]).dot(nt)) > 0.5 * f.len * nt.norm()) continue;  // far off t's plane
           const double off = -beyond;
           if (off < best_off || (off == best_off && coord_less(v, best))) best_off = off, best = v;
         }

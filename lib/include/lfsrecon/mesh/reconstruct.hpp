@@ -12,7 +12,8 @@
 // duplicate triangles, consistently oriented per orientable component. Same output for any
 // thread count: every stage is deterministic. Any scale: where the points' extent lies outside
 // [2^-32, 2^32] the stages work on a copy scaled by a power of two (exact) and φ is scaled back,
-// so a sample at 1e-300 or 1e300 gives the mesh it gives at 1.
+// so a sample at 1e-300 or 1e300 gives the topology it gives at 1 and exactly scaled φ (the
+// triangles may differ: the subsample's priorities hash the coordinates' bits).
 // Errors: Error(cancelled) when the progress callback returns false; Error(invalid_argument) for
 // options out of range. Runs in the caller's tbb::task_arena.
 // Complexity: O(n k) time for the local stages, dominated by kNN and φ; memory O(n (k + degree)).
