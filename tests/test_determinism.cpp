@@ -133,10 +133,9 @@ std::pair<std::vector<index_t>, lfsrecon::PointCloud> shuffled(const lfsrecon::P
 // Shuffled input: the shuffled point i is the original point perm[i]. Triangles mapped back through
 // perm must form the same set; φ, normals and flags must follow their points; every stage's counts
 // must agree (the first that differs names the stage that depends on the input order).
-TEST_P(Shuffle, ShuffledInputGivesTheSameMesh) {
-  const lfsrecon::PointCloud& c = input_for(GetParam());
+void expect_same_mesh_shuffled(const lfsrecon::PointCloud& c, int which) {
   const std::size_t n = c.size();
-  const auto [perm, s] = shuffled(c, GetParam());
+  const auto [perm, s] = shuffled(c, which);
 
   const lfsrecon::Reconstruction a = in_arena(2, c), b = in_arena(2, s);
   auto canonical = [](std::vector<std::array<index_t, 3>> t) {
@@ -184,6 +183,27 @@ TEST_P(Shuffle, ShuffledInputGivesTheSameMesh) {
   EXPECT_EQ(a.boundary_loops.size(), b.boundary_loops.size());
   EXPECT_EQ(a.orientable, b.orientable);
   EXPECT_EQ(a.diagnostics.unused, b.diagnostics.unused);
+}
+
+TEST_P(Shuffle, ShuffledInputGivesTheSameMesh) { expect_same_mesh_shuffled(input_for(GetParam()), GetParam()); }
+
+// FAILS (found by this session's reviewer; measured 2026-12-18 18:12): with normal noise of half
+// a spacing the reinsertion's output depends on the input order. Area-uniform 6000-point
+// hemisphere, seeds 1-6: noise-free all pass; at 0.5 spacing seeds 1 and 3 fail (seed 1: 11763 vs
+// 11752 triangles, 590 / 566 only in one of the meshes, boundary attachments 23 vs 45, refusals
+// 85 vs 72). The reviewer saw the same on a random hemisphere and a sphere with 2% radial noise.
+// φ, flags, the graph, the subsample, the regions and the site triangles agree after relabelling
+// (their counts above match), the final triangles do not; the same at 1 and 2 threads, with or
+// without refine_boundary, peeling and the Delaunay passes: some tie in insert / legalize is
+// broken by a point index or a storage order. The blue-noise fixtures above do not show it.
+TEST(ShuffleNoisySample, DISABLED_ShuffledNoisyHemisphereGivesTheSameMesh) {
+  lfsrecon::SampleOptions o;
+  o.n = 6000;
+  o.sampling = lfsrecon::Sampling::uniform;
+  o.seed = 1;
+  o.noise = 0.5;
+  o.compute_sampling_radius = false;
+  expect_same_mesh_shuffled(lfsrecon::sample_surface({lfsrecon::Shape::hemisphere}, o).cloud, 1);
 }
 
 // Orientation too: the same oriented triangles (up to rotation of each triple), or every triangle
