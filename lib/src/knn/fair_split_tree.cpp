@@ -18,6 +18,7 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
+#include <tbb/task_arena.h>
 
 #include "knn_internal.hpp"
 #include "lfsrecon/core/error.hpp"
@@ -217,12 +218,11 @@ void find_pairs(const FairSplitTree& tree, double c2, std::size_t cutoff, Emit e
   finder.visit(0);
 }
 
-// A thread's pair buffer: fixed-size chunks, so that it holds at most one chunk of slack and never
+// A thread's pair buffer: chunks of one size, so that it holds at most one chunk of slack and never
 // copies itself while it grows (a doubling vector held up to twice its pairs at its peak).
 struct PairChunks {
-  static constexpr std::size_t kPairs = std::size_t{1} << 13;  // 64 KiB
   std::vector<std::unique_ptr<std::uint64_t[]>> chunks;
-  std::size_t fill = kPairs;  // pairs in the last chunk
+  std::size_t fill = ~std::size_t{0};  // pairs in the last chunk (none yet: "full")
 };
 
 }  // namespace
@@ -311,8 +311,15 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
   // only counts, the buffers are dropped, and a second traversal writes each pair straight into its
   // rows (measured, 1e6 uniform cube, 2 threads: 394 ms with unlimited buffers, 656 ms when the
   // pass was abandoned at the budget and two more traversals counted and filled).
-  const auto budget_pairs = static_cast<std::size_t>(
-      std::max(0.0, buffer_bytes_per_point) * static_cast<double>(tree.perm.size()) / sizeof(std::uint64_t));
+  // The budget (clamped, so that inf is 1e6 bytes per point) less the thread-local count rows;
+  // chunks of up to 8192 pairs (64 KiB), smaller where the budget must cover every thread's first
+  // chunk (small inputs, many threads), so whether the pass stays buffered hardly depends on the
+  // thread count (the result never does).
+  const std::size_t threads = static_cast<std::size_t>(std::max(1, tbb::this_task_arena::max_concurrency()));
+  const double budget_bytes = std::min(std::max(0.0, buffer_bytes_per_point), 1e6) * static_cast<double>(tree.perm.size()) -
+                              static_cast<double>(threads * (leaves + 1) * sizeof(index_t));
+  const auto budget_pairs = static_cast<std::size_t>(std::max(0.0, budget_bytes) / sizeof(std::uint64_t));
+  const std::size_t chunk = std::clamp<std::size_t>(budget_pairs / (4 * threads), 256, std::size_t{1} << 13);
   std::atomic<std::size_t> buffered{0};
   std::atomic<bool> over{false};
   {
@@ -324,12 +331,12 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
       ++cnt[lb + 1];
       if (over.load(std::memory_order_relaxed)) return;
       PairChunks& pc = buffers.local();
-      if (pc.fill == PairChunks::kPairs) {
-        if (buffered.fetch_add(PairChunks::kPairs, std::memory_order_relaxed) + PairChunks::kPairs > budget_pairs) {
+      if (pc.fill >= chunk) {
+        if (buffered.fetch_add(chunk, std::memory_order_relaxed) + chunk > budget_pairs) {
           over.store(true, std::memory_order_relaxed);
           return;
         }
-        pc.chunks.push_back(std::make_unique_for_overwrite<std::uint64_t[]>(PairChunks::kPairs));
+        pc.chunks.push_back(std::make_unique_for_overwrite<std::uint64_t[]>(chunk));
         pc.fill = 0;
       }
       pc.chunks.back()[pc.fill++] = (static_cast<std::uint64_t>(la) << 32) | lb;
@@ -344,7 +351,7 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
       std::vector<index_t> cursor(np.offsets.begin(), np.offsets.end() - 1);
       for (const PairChunks& pc : buffers)
         for (std::size_t c = 0; c < pc.chunks.size(); ++c) {
-          const std::size_t m = c + 1 == pc.chunks.size() ? pc.fill : PairChunks::kPairs;
+          const std::size_t m = c + 1 == pc.chunks.size() ? pc.fill : chunk;
           for (std::size_t i = 0; i < m; ++i) {
             const std::uint64_t p = pc.chunks[c][i];
             const auto la = static_cast<index_t>(p >> 32), lb = static_cast<index_t>(p & 0xffffffffu);
