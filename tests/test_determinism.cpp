@@ -187,23 +187,26 @@ void expect_same_mesh_shuffled(const lfsrecon::PointCloud& c, int which) {
 
 TEST_P(Shuffle, ShuffledInputGivesTheSameMesh) { expect_same_mesh_shuffled(input_for(GetParam()), GetParam()); }
 
-// FAILS (found by this session's reviewer; measured 2026-12-18 18:12): with normal noise of half
-// a spacing the reinsertion's output depends on the input order. Area-uniform 6000-point
-// hemisphere, seeds 1-6: noise-free all pass; at 0.5 spacing seeds 1 and 3 fail (seed 1: 11763 vs
-// 11752 triangles, 590 / 566 only in one of the meshes, boundary attachments 23 vs 45, refusals
-// 85 vs 72). The reviewer saw the same on a random hemisphere and a sphere with 2% radial noise.
-// φ, flags, the graph, the subsample, the regions and the site triangles agree after relabelling
-// (their counts above match), the final triangles do not; the same at 1 and 2 threads, with or
-// without refine_boundary, peeling and the Delaunay passes: some tie in insert / legalize is
-// broken by a point index or a storage order. The blue-noise fixtures above do not show it.
-TEST(ShuffleNoisySample, DISABLED_ShuffledNoisyHemisphereGivesTheSameMesh) {
-  lfsrecon::SampleOptions o;
-  o.n = 6000;
-  o.sampling = lfsrecon::Sampling::uniform;
-  o.seed = 1;
-  o.noise = 0.5;
-  o.compute_sampling_radius = false;
-  expect_same_mesh_shuffled(lfsrecon::sample_surface({lfsrecon::Shape::hemisphere}, o).cloud, 1);
+// Noisy random samples: area-uniform 6000-point hemispheres, seeds 1-4, normal noise 0, 0.5 and 1
+// spacing. (Found by this session's reviewer, measured 2026-12-18 18:12: at 0.5 spacing seeds 1
+// and 3 failed - seed 1: 11763 vs 11752 triangles, 590 / 566 only in one of the meshes, boundary
+// attachments 23 vs 45 - while every earlier stage agreed after relabelling. The faces stage may
+// orient a component of the site mesh either way depending on the input order, and the
+// reinsertion kept that winding, so its insertions started from a mirrored mesh and rounded
+// differently; it now orients the site mesh from its own key order.) The blue-noise fixtures
+// above never showed it.
+TEST(ShuffleNoisySample, ShuffledNoisyHemisphereGivesTheSameMesh) {
+  for (std::uint64_t seed = 1; seed <= 4; ++seed)
+    for (const double noise : {0.0, 0.5, 1.0}) {
+      SCOPED_TRACE("seed " + std::to_string(seed) + " noise " + std::to_string(noise));
+      lfsrecon::SampleOptions o;
+      o.n = 6000;
+      o.sampling = lfsrecon::Sampling::uniform;
+      o.seed = seed;
+      o.noise = noise;
+      o.compute_sampling_radius = false;
+      expect_same_mesh_shuffled(lfsrecon::sample_surface({lfsrecon::Shape::hemisphere}, o).cloud, 1);
+    }
 }
 
 // Orientation too: the same oriented triangles (up to rotation of each triple), or every triangle

@@ -179,7 +179,9 @@ INSTANTIATE_TEST_SUITE_P(Shapes, BoundarySurfaceToMesh,
 // disk 3 / 5, annulus 3 / 4, hemisphere 3 / 2, open cylinder 6 / 2, saddle 4 / 4. The boundary refinement halved them on the curved rims
 // (hemisphere 26 / 10, cylinder 23 / 8 before). On 2026-12-18, after that day's reinsertion
 // change (graph edges for attachments, front points splitting boundary chords): disk 1 / 4,
-// annulus 2 / 2, hemisphere 1 / 1, open cylinder 3 / 1, saddle 4 / 4.
+// annulus 2 / 2, hemisphere 1 / 1, open cylinder 3 / 1, saddle 4 / 4; with the site mesh
+// oriented from its key order (18:40): disk 1 / 4, annulus 2 / 2, hemisphere 2 / 1, open
+// cylinder 3 / 0, saddle 5 / 4.
 class BoundaryNoFold : public ::testing::TestWithParam<Shape> {};
 TEST_P(BoundaryNoFold, DISABLED_NoFaceFoldedOverItsNeighbours) {
   for (std::uint64_t seed : {1u, 2u}) {

@@ -1244,16 +1244,17 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   MeshArrays store(copy_points(points));
   FlipMesh mesh(store, options);
   // Every order below derives from the points' coordinates, not their positions in the input,
-  // so a shuffled input gives the same mesh up to relabelling: site triangles are rotated to
-  // start at their smallest key and sorted by key, regions are taken by their site's key, points
-  // within a hop by their own key (exact duplicates share a key and fall back to the index).
+  // so a shuffled input gives the same mesh up to relabelling: site triangles are written in key
+  // order and sorted by key, regions are taken by their site's key, points within a hop by their
+  // own key (exact duplicates share a key and fall back to the index). The site mesh's own
+  // winding is dropped here (orient_by_bfs orients each component from its first triangle): the
+  // faces stage may orient a component either way depending on the input order, and a mirrored
+  // start made the insertions round differently - on a noisy random hemisphere 5% of the
+  // triangles differed between two orders of the same points.
   const std::vector<std::uint64_t> key = coordinate_priorities(points, 0);
   auto key_less = [&](index_t a, index_t b) { return key[a] != key[b] ? key[a] < key[b] : a < b; };
   std::vector<Triangle> site_tris(site_mesh.triangles);
-  for (Triangle& t : site_tris) {
-    const int m = key_less(t[1], t[0]) ? (key_less(t[2], t[1]) ? 2 : 1) : (key_less(t[2], t[0]) ? 2 : 0);
-    std::rotate(t.begin(), t.begin() + m, t.end());
-  }
+  for (Triangle& t : site_tris) std::sort(t.begin(), t.end(), key_less);
   std::sort(site_tris.begin(), site_tris.end(), [&](const Triangle& a, const Triangle& b) {
     for (int i = 0; i < 3; ++i)
       if (a[i] != b[i]) return key_less(a[i], b[i]);
