@@ -32,6 +32,14 @@ void expect_manifold(const mt::Topo& t) {
   EXPECT_EQ(t.degenerate, 0u);
 }
 
+// A manifold disk in one piece: chi 1, one boundary loop, one component.
+void expect_one_disk(const mt::Topo& t) {
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 1);
+  EXPECT_EQ(t.loops, 1u);
+  EXPECT_EQ(t.components, 1u);
+}
+
 TEST(MeshOps, OrientAndLoopsOfAFan) {
   // Hexagonal fan around 0 with two triangles reversed: orientation fixes them, one loop of 6.
   std::vector<Triangle> t{{0, 1, 2}, {0, 3, 2}, {0, 3, 4}, {0, 4, 5}, {0, 6, 5}, {0, 6, 1}};
@@ -171,10 +179,7 @@ TEST(SiteFaces, SiteWithBadNormalIsAbsorbed) {
   s.normals[3 * pc] = 1.0f, s.normals[3 * pc + 1] = 0.0f, s.normals[3 * pc + 2] = 0.0f;
   const lfsrecon::SiteMesh mesh = lfsrecon::site_faces(s.view(), s.normals, adj);
   const mt::Topo t = mt::topo(mesh.triangles);
-  expect_manifold(t);
-  EXPECT_EQ(t.euler, 1);
-  EXPECT_EQ(t.loops, 1u);
-  EXPECT_EQ(t.components, 1u);
+  expect_one_disk(t);
   EXPECT_EQ(mesh.diagnostics.isolated_sites, 0u);
   EXPECT_GE(mesh.diagnostics.sites_absorbed, 1u);
   bool in_mesh = false;
@@ -198,10 +203,7 @@ TEST(SiteFaces, RimSiteWithBadNormalIsAbsorbed) {
   for (int d = 0; d < 3; ++d) s.normals[3 * pr + static_cast<std::size_t>(d)] = static_cast<float>(radial[d]);
   const lfsrecon::SiteMesh mesh = lfsrecon::site_faces(s.view(), s.normals, adj);
   const mt::Topo t = mt::topo(mesh.triangles);
-  expect_manifold(t);
-  EXPECT_EQ(t.euler, 1);
-  EXPECT_EQ(t.loops, 1u);
-  EXPECT_EQ(t.components, 1u);
+  expect_one_disk(t);
   EXPECT_EQ(mesh.diagnostics.isolated_sites, 0u);
   bool in_mesh = false;
   for (const Triangle& tr : mesh.triangles)
@@ -238,10 +240,7 @@ TEST(SiteFaces, LongNarrowSlitInsideTheSampleIsFilled) {
   ASSERT_TRUE(long_loop);
   const lfsrecon::SiteMesh mesh = lfsrecon::site_faces(s.view(), s.normals, adj, flags, defaults);
   const mt::Topo t = mt::topo(mesh.triangles);
-  expect_manifold(t);
-  EXPECT_EQ(t.euler, 1);
-  EXPECT_EQ(t.loops, 1u);
-  EXPECT_EQ(t.components, 1u);
+  expect_one_disk(t);
   EXPECT_EQ(mesh.diagnostics.interior_loops, 0u);
   EXPECT_TRUE(t.consistent);
   // The same hole with its sites' regions flagged (a real narrow hole's rim) stays open.

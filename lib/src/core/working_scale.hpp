@@ -1,7 +1,8 @@
 // Internal helper shared by the entry points that compute with squared distances (kNN, cleaning,
-// φ, the neighbourhood graph, the whole reconstruction): at a spacing beyond ~1e150 squared distances overflow to inf (every neighbour
-// then ties with every other and the order is by index: wrong neighbours, silently), below ~1e-150
-// they underflow to 0 (every point a duplicate of its neighbours). Such inputs are processed as a
+// φ, the neighbourhood graph, the whole reconstruction): at a spacing beyond ~1e150 squared
+// distances overflow to inf (every neighbour then ties with every other and the order is by
+// index: wrong neighbours, silently), below ~1e-150 they underflow to 0 (every point a duplicate
+// of its neighbours). Such inputs are processed as a
 // copy scaled by a power of two, which is exact - every result is the unscaled one's up to the
 // exponent - but for coordinates far below the sample's resolution (under 2^(e-1074) when
 // scaling down by 2^e: they flush to subnormals or 0). Header-only, no state; not installed.
