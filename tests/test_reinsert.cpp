@@ -21,6 +21,7 @@
 #include "lfsrecon/subsample/hop_stable_subsample.hpp"
 
 #include "helpers/meshing_fixtures.hpp"
+#include "../lib/src/reinsert/insertion_order.hpp"  // internal: the order the reconstruction builds beside the faces stage
 // ---- end of test helpers ----
 
 namespace {
@@ -248,6 +249,40 @@ TEST(Reinsert, RejectsBadSizes) {
   lfsrecon::SiteMesh bad = c.mesh;
   bad.triangles.push_back({0, 1, static_cast<index_t>(s.size())});
   EXPECT_THROW(lfsrecon::reinsert_points(s.view(), c.graph, c.reg.owner, c.reg.hop, bad), lfsrecon::Error);
+}
+
+// The reconstruction builds the insertion order beside the faces stage and hands it over
+// (lib/src/reinsert/insertion_order.hpp): that path must give the mesh of the public function, on
+// a bounded and a closed shape, with blocks small enough that both parallel rounds defer points.
+TEST(ReinsertOrder, GivenOrderGivesTheSameMesh) {
+  for (const mt::Sample& s : {mt::cylinder(0.5, 1.0, 0.05), mt::planar_disk(1.0, 0.05, 0.4)}) {
+    const auto c = mt::site_chain(s, 0.08, 3);
+    const lfsrecon::ReinsertOptions o = small_blocks(200);
+    const lfsrecon::ReconstructedMesh a = lfsrecon::reinsert_points(s.view(), c.graph, c.reg.owner, c.reg.hop, c.mesh, o);
+    lfsrecon::detail::InsertionOrder order = lfsrecon::detail::insertion_order(s.view(), c.reg.owner, c.reg.hop);
+    EXPECT_EQ(order.order.size() + order.unowned.size(), s.size());
+    const lfsrecon::ReconstructedMesh b =
+        lfsrecon::detail::reinsert_points_in_order(s.view(), c.graph, c.reg.owner, c.reg.hop, c.mesh, o, {}, {}, std::move(order));
+    EXPECT_GT(a.diagnostics.deferred, 0u);
+    EXPECT_EQ(a.mesh.triangles, b.mesh.triangles);
+    EXPECT_EQ(a.boundary_loops, b.boundary_loops);
+    EXPECT_EQ(a.diagnostics.inserted, b.diagnostics.inserted);
+    EXPECT_EQ(a.used_points, s.size());
+  }
+}
+
+TEST(ReinsertOrder, RejectsAnOrderOfOtherPoints) {
+  const mt::Sample s = mt::planar_disk(0.3, 0.05, 0.0);
+  const auto c = mt::site_chain(s, 0.06, 2);
+  const mt::Sample other = mt::planar_disk(0.4, 0.05, 0.0);
+  const auto co = mt::site_chain(other, 0.06, 2);
+  ASSERT_NE(other.size(), s.size());
+  EXPECT_THROW((void)lfsrecon::detail::reinsert_points_in_order(s.view(), c.graph, c.reg.owner, c.reg.hop, c.mesh, {}, {}, {},
+                                                                 lfsrecon::detail::insertion_order(other.view(), co.reg.owner, co.reg.hop)),
+               lfsrecon::Error);
+  std::vector<index_t> bad_owner(c.reg.owner.begin(), c.reg.owner.end());
+  bad_owner[0] = static_cast<index_t>(s.size());
+  EXPECT_THROW((void)lfsrecon::detail::insertion_order(s.view(), bad_owner, c.reg.hop), lfsrecon::Error);
 }
 
 }  // namespace

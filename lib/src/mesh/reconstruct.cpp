@@ -11,10 +11,13 @@
 #include <cstdio>
 #include <limits>
 
+#include <tbb/task_group.h>
+
 #include "lfsrecon/clean/clean_points.hpp"
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
 #include "../core/working_scale.hpp"
+#include "../reinsert/insertion_order.hpp"
 
 namespace lfsrecon {
 namespace {
@@ -211,6 +214,23 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   GraphVoronoi voronoi;
   SiteAdjacency adjacency;
   SiteMesh site_mesh;
+  // The reinsertion's order reads the coordinates and the Voronoi regions only, so it is built by
+  // a task beside the adjacency and faces stages (the faces stage is mostly sequential and leaves a
+  // core idle); the stages themselves, and the progress reports, stay on the calling thread. A
+  // repeated round waits for the task and builds the order again. (Measured, 1e6-point torus, 2
+  // threads, 7 alternating runs each: adjacency + faces + reinsert median 2.11 -> 2.05 s, fastest
+  // 2.03 -> 1.93 s; same mesh, same peak memory.)
+  tbb::task_group side;
+  detail::InsertionOrder order;
+  struct WaitOnExit {  // a stage that throws must not leave the task running on our locals
+    tbb::task_group& g;
+    ~WaitOnExit() {
+      try {
+        g.wait();
+      } catch (...) {  // the stage's own exception is the one that propagates
+      }
+    }
+  } wait_on_exit{side};
   for (unsigned hops = options.hops;; --hops) {
     hop_options.hops = hops;
     out.diagnostics.hops_used = hops;
@@ -220,10 +240,12 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
     site_mesh = SiteMesh{};
     subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });
     voronoi = runner.run(4, [&] { return graph_voronoi(graph.graph, subsample.sites, points, voronoi_options); });
+    side.run([&] { order = detail::insertion_order(points, voronoi.owner, voronoi.hop); });
     adjacency = runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
     site_mesh = runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
     const SiteFacesDiagnostics& fd = site_mesh.diagnostics;
     if (!options.adaptive_hops || hops <= 1 || (fd.interior_loops == 0 && fd.sites_absorbed == 0)) break;
+    side.wait();
   }
   out.diagnostics.subsample = subsample.diagnostics;
   out.diagnostics.sites = subsample.sites.size();
@@ -238,8 +260,11 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   voronoi_options.priorities = {};
   release(priorities);
 
-  ReconstructedMesh mesh =
-      runner.run(7, [&] { return reinsert_points(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert, lfs.normals, lfs.is_boundary); });
+  ReconstructedMesh mesh = runner.run(7, [&] {
+    side.wait();
+    return detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
+                                            lfs.normals, lfs.is_boundary, std::move(order));
+  });
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
   graph = NeighbourhoodGraph{};

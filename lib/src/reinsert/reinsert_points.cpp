@@ -1,6 +1,7 @@
 // Step 7: reinsertion by location walk, split/attach and intrinsic Lawson flips (see
 // reinsert_points.hpp).
 #include "lfsrecon/reinsert/reinsert_points.hpp"
+#include "insertion_order.hpp"
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -19,6 +20,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
 #include <tbb/parallel_sort.h>
 
@@ -1228,10 +1230,128 @@ std::size_t delaunay_flip_pass(const PointView& points, std::vector<Triangle>& t
   return mesh.d.flips;
 }
 
-ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
-                                  std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
-                                  const ReinsertOptions& options, std::span<const float> normals,
-                                  std::span<const std::uint8_t> boundary) {
+namespace {
+
+// Morton code of p in the box [lo, lo + ext] (21 bits per axis); `shifted`: in a box moved by a
+// third of its size on every axis, so that no cell face of the shifted grid lies on one of the
+// other at any level (a third is never a dyadic fraction).
+std::uint64_t morton_in_box(const Vec3& p, const Vec3& lo, const Vec3& ext, bool shifted) {
+  std::uint64_t code = 0;
+  for (int c = 0; c < 3; ++c) {
+    double f = std::clamp((p[c] - lo[c]) / ext[c], 0.0, 1.0);
+    if (!std::isfinite(f)) f = 0;
+    if (shifted) f = (3 * f + 1) / 4;
+    code |= detail::spread21(static_cast<std::uint64_t>(f * 2097151.0)) << c;
+  }
+  return code;
+}
+
+Vec3 point_of(const PointView& points, index_t v) { return Vec3(points.coord(v, 0), points.coord(v, 1), points.coord(v, 2)); }
+
+// The owned points of insertion_order() in index order, the unowned ones aside; validates owner and hop.
+void collect_owned(std::span<const index_t> owner, std::span<const std::uint32_t> hop, detail::InsertionOrder& o) {
+  const std::size_t n = owner.size();
+  o.order.clear();
+  o.unowned.clear();
+  o.order.reserve(n);
+  for (std::size_t v = 0; v < n; ++v) {
+    if (owner[v] == invalid_index) {
+      o.unowned.push_back(static_cast<index_t>(v));
+      continue;
+    }
+    if (owner[v] >= n || hop[v] == std::numeric_limits<std::uint32_t>::max())
+      throw Error(ErrorCode::invalid_argument, "reinsert_points: point " + std::to_string(v) +
+                                                   " has an owner >= n or no hop distance");
+    o.order.push_back(static_cast<index_t>(v));
+  }
+}
+
+// (site Morton code, hop, point key) order of o.order (o.key set): a parallel sort by point key,
+// then two stable counting sorts (hop, then the rank of the owner's code). O(n log n) for the
+// first, O(n) for the others. Every region (site owning a point, placed or not) gets a rank, so
+// that the blocks of the parallel phase cover the mesh's vertices too.
+void sort_insertion_order(const PointView& points, std::span<const index_t> owner, std::span<const std::uint32_t> hop,
+                          detail::InsertionOrder& o) {
+  const std::size_t n = owner.size();
+  const std::vector<std::uint64_t>& key = o.key;
+  std::vector<index_t>& order = o.order;
+  auto key_less = [&](index_t a, index_t b) { return key[a] != key[b] ? key[a] < key[b] : a < b; };
+  {
+    // (key, index) pairs sort in key_less order without the indirection's cache misses.
+    std::vector<std::pair<std::uint64_t, index_t>> by_key(order.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i < r.end(); ++i) by_key[i] = {key[order[i]], order[i]};
+    });
+    tbb::parallel_sort(by_key.begin(), by_key.end());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i < r.end(); ++i) order[i] = by_key[i].second;
+    });
+  }
+  std::vector<std::uint8_t> is_region(n, 0), owns_points(n, 0);
+  for (const index_t v : order) {
+    is_region[owner[v]] = 1;
+    if (owner[v] != v) owns_points[owner[v]] = 1;
+  }
+  std::vector<index_t>& regions = o.regions;
+  regions.clear();
+  for (std::size_t v = 0; v < n; ++v)
+    if (is_region[v]) regions.push_back(static_cast<index_t>(v));
+  // Regions in Morton order of their sites (in the bounding box of the sites that own points
+  // other than themselves): as independent of the input order as the keys, and it keeps
+  // consecutive regions near each other in memory (hash order made the insertions twice as slow
+  // at 1e6 points).
+  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (const index_t v : regions)
+    if (owns_points[v]) lo = lo.cwiseMin(point_of(points, v)), hi = hi.cwiseMax(point_of(points, v));
+  o.lo = lo;
+  o.ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
+  std::vector<std::pair<std::uint64_t, index_t>> by_code;
+  by_code.reserve(regions.size());
+  for (const index_t v : regions) by_code.emplace_back(morton_in_box(point_of(points, v), o.lo, o.ext, false), v);
+  std::sort(by_code.begin(), by_code.end(), [&](const auto& a, const auto& b) {
+    return a.first != b.first ? a.first < b.first : key_less(a.second, b.second);
+  });
+  std::vector<index_t>& rank = o.rank;
+  rank.assign(n, 0);
+  for (std::size_t i = 0; i < regions.size(); ++i) regions[i] = by_code[i].second;
+  for (std::size_t i = 0; i < regions.size(); ++i) rank[regions[i]] = static_cast<index_t>(i);
+  std::uint32_t max_hop = 0;
+  for (const index_t v : order) max_hop = std::max(max_hop, hop[v]);
+  std::vector<std::size_t> count(static_cast<std::size_t>(max_hop) + 2, 0);
+  for (const index_t v : order) ++count[hop[v] + 1];
+  for (std::size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
+  std::vector<index_t> tmp(order.size());
+  for (const index_t v : order) tmp[count[hop[v]]++] = v;
+  std::vector<std::size_t> per_region(regions.size(), 0);
+  for (const index_t v : tmp) ++per_region[rank[owner[v]]];
+  count.assign(regions.size() + 1, 0);
+  for (std::size_t r = 0; r < regions.size(); ++r) count[r + 1] = count[r] + per_region[r];
+  for (const index_t v : tmp) order[count[rank[owner[v]]]++] = v;
+}
+
+}  // namespace
+
+namespace detail {
+
+InsertionOrder insertion_order(const PointView& points, std::span<const index_t> owner, std::span<const std::uint32_t> hop) {
+  if (owner.size() != points.size() || hop.size() != points.size())
+    throw Error(ErrorCode::invalid_argument, "reinsert_points: owner and hop must have one entry per point (" +
+                                                 std::to_string(points.size()) + ")");
+  InsertionOrder o;
+  collect_owned(owner, hop, o);
+  o.key = coordinate_priorities(points, 0);
+  sort_insertion_order(points, owner, hop, o);
+  return o;
+}
+
+}  // namespace detail
+
+namespace {
+
+ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
+                                      std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
+                                      const ReinsertOptions& options, std::span<const float> normals,
+                                      std::span<const std::uint8_t> boundary, detail::InsertionOrder* given) {
   const std::size_t n = points.size();
   if (graph.vertex_count() != n || owner.size() != n || hop.size() != n)
     throw Error(ErrorCode::invalid_argument, "reinsert_points: graph, owner and hop must have one entry per point (" +
@@ -1251,99 +1371,54 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   // faces stage may orient a component either way depending on the input order, and a mirrored
   // start made the insertions round differently - on a noisy random hemisphere 5% of the
   // triangles differed between two orders of the same points.
-  const std::vector<std::uint64_t> key = coordinate_priorities(points, 0);
+  //
+  // Order: region, hop, index, over every point a site owns (insertion_order.hpp). It reads the
+  // regions and the coordinates only, not the site mesh, so it is built beside the site mesh's
+  // preparation (build, orientation, Delaunay pass, boundary refinement: mostly sequential code) -
+  // here, or by the caller beside the faces stage - and the points that preparation put in the mesh
+  // (sites with triangles, points placed by the boundary refinement) are dropped from it
+  // afterwards.
+  detail::InsertionOrder own;
+  detail::InsertionOrder& o = given != nullptr ? *given : own;
+  if (given == nullptr) {
+    collect_owned(owner, hop, o);
+    o.key = coordinate_priorities(points, 0);
+  } else if (o.key.size() != n || o.rank.size() != n) {
+    throw Error(ErrorCode::invalid_argument, "reinsert_points: the insertion order is not one of these points");
+  }
+  const std::vector<std::uint64_t>& key = o.key;
   auto key_less = [&](index_t a, index_t b) { return key[a] != key[b] ? key[a] < key[b] : a < b; };
-  std::vector<Triangle> site_tris(site_mesh.triangles);
-  for (Triangle& t : site_tris) std::sort(t.begin(), t.end(), key_less);
-  std::sort(site_tris.begin(), site_tris.end(), [&](const Triangle& a, const Triangle& b) {
-    for (int i = 0; i < 3; ++i)
-      if (a[i] != b[i]) return key_less(a[i], b[i]);
-    return false;
-  });
-  mesh.build(site_tris);
-  mesh.orient_by_bfs();
-  mesh.flip_cap = 64 * n + 4096;
-  if (options.delaunay_passes) mesh.global_pass();
-  if (normals.size() == 3 * n) store.N = normals;
-  if (boundary.size() == n) store.F = boundary;
-  if (options.refine_boundary) {
-    mesh.d.boundary_splits = mesh.refine_boundary(owner, boundary.size() == n ? boundary : std::span<const std::uint8_t>{}, graph);
-    mesh.d.inserted += mesh.d.boundary_splits;
-  }
-
-  // Order: region, hop, index. Points already in the mesh (sites with triangles, points placed by
-  // the boundary refinement) are skipped.
-  std::vector<index_t> order;
-  order.reserve(n);
-  for (std::size_t v = 0; v < n; ++v) {
-    if (mesh.vt[v] != invalid_index) continue;
-    if (owner[v] == invalid_index) {
-      ++mesh.d.unowned;
-      continue;
-    }
-    if (owner[v] >= n || hop[v] == std::numeric_limits<std::uint32_t>::max())
-      throw Error(ErrorCode::invalid_argument, "reinsert_points: point " + std::to_string(v) +
-                                                   " has an owner >= n or no hop distance");
-    order.push_back(static_cast<index_t>(v));
-  }
-  // (site Morton code, hop, point key) order: a parallel sort by point key, then two stable
-  // counting sorts (hop, then the rank of the owner's code). O(n log n) for the first, O(n) for the others.
-  // Every region (site owning a point, placed or not) gets a rank, so that the blocks of the
-  // parallel phase below cover the mesh's vertices too.
-  std::vector<index_t> regions;  // sites in rank order
-  std::vector<index_t> rank(n, 0);
-  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-  // Morton code in the box [lo, hi]; `shifted`: in a box moved by a third of its size on every
-  // axis, so that no cell face of the shifted grid lies on one of the other at any level (a
-  // third is never a dyadic fraction).
-  Vec3 ext = Vec3::Zero();  // hi - lo, set with them
-  auto morton = [&](index_t v, bool shifted) {
-    std::uint64_t code = 0;
-    for (int c = 0; c < 3; ++c) {
-      double f = std::clamp((mesh.P[v][c] - lo[c]) / ext[c], 0.0, 1.0);
-      if (!std::isfinite(f)) f = 0;
-      if (shifted) f = (3 * f + 1) / 4;
-      code |= detail::spread21(static_cast<std::uint64_t>(f * 2097151.0)) << c;
-    }
-    return code;
-  };
-  std::vector<std::size_t> region_count;  // points of `order` per rank
-  {
-    tbb::parallel_sort(order.begin(), order.end(), key_less);
-    std::vector<std::uint8_t> is_region(n, 0), owns_order(n, 0);
-    for (std::size_t v = 0; v < n; ++v)
-      if (owner[v] < n) is_region[owner[v]] = 1;
-    for (const index_t v : order) owns_order[owner[v]] = 1;
-    for (std::size_t v = 0; v < n; ++v)
-      if (is_region[v]) regions.push_back(static_cast<index_t>(v));
-    // Regions in Morton order of their sites (21 bits per axis in the bounding box of the sites
-    // that own points to insert): as independent of the input order as the keys, and it keeps
-    // consecutive regions near each other in memory (hash order made the insertions twice as slow
-    // at 1e6 points).
-    for (const index_t v : regions)
-      if (owns_order[v]) lo = lo.cwiseMin(mesh.P[v]), hi = hi.cwiseMax(mesh.P[v]);
-    ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
-    std::vector<std::pair<std::uint64_t, index_t>> by_code;
-    by_code.reserve(regions.size());
-    for (const index_t v : regions) by_code.emplace_back(morton(v, false), v);
-    std::sort(by_code.begin(), by_code.end(), [&](const auto& a, const auto& b) {
-      return a.first != b.first ? a.first < b.first : key_less(a.second, b.second);
+  auto prepare_site_mesh = [&] {
+    std::vector<Triangle> site_tris(site_mesh.triangles);
+    for (Triangle& t : site_tris) std::sort(t.begin(), t.end(), key_less);
+    std::sort(site_tris.begin(), site_tris.end(), [&](const Triangle& a, const Triangle& b) {
+      for (int i = 0; i < 3; ++i)
+        if (a[i] != b[i]) return key_less(a[i], b[i]);
+      return false;
     });
-    for (std::size_t i = 0; i < regions.size(); ++i) regions[i] = by_code[i].second;
-    for (std::size_t i = 0; i < regions.size(); ++i) rank[regions[i]] = static_cast<index_t>(i);
-    std::uint32_t max_hop = 0;
-    for (const index_t v : order) max_hop = std::max(max_hop, hop[v]);
-    std::vector<std::size_t> count(static_cast<std::size_t>(max_hop) + 2, 0);
-    for (const index_t v : order) ++count[hop[v] + 1];
-    for (std::size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
-    std::vector<index_t> tmp(order.size());
-    for (const index_t v : order) tmp[count[hop[v]]++] = v;
-    region_count.assign(regions.size(), 0);
-    for (const index_t v : tmp) ++region_count[rank[owner[v]]];
-    count.assign(regions.size() + 1, 0);
-    for (std::size_t r = 0; r < regions.size(); ++r) count[r + 1] = count[r] + region_count[r];
-    for (const index_t v : tmp) order[count[rank[owner[v]]]++] = v;
-  }
+    mesh.build(site_tris);
+    mesh.orient_by_bfs();
+    mesh.flip_cap = 64 * n + 4096;
+    if (options.delaunay_passes) mesh.global_pass();
+    if (normals.size() == 3 * n) store.N = normals;
+    if (boundary.size() == n) store.F = boundary;
+    if (options.refine_boundary) {
+      mesh.d.boundary_splits = mesh.refine_boundary(owner, boundary.size() == n ? boundary : std::span<const std::uint8_t>{}, graph);
+      mesh.d.inserted += mesh.d.boundary_splits;
+    }
+  };
+  if (given == nullptr)
+    tbb::parallel_invoke(prepare_site_mesh, [&] { sort_insertion_order(points, owner, hop, o); });
+  else
+    prepare_site_mesh();
+  std::vector<index_t>& order = o.order;
+  const std::vector<index_t>& regions = o.regions;
+  const std::vector<index_t>& rank = o.rank;
+  auto morton = [&](index_t v, bool shifted) { return morton_in_box(mesh.P[v], o.lo, o.ext, shifted); };
+  for (const index_t v : o.unowned) mesh.d.unowned += mesh.vt[v] == invalid_index;
+  order.erase(std::remove_if(order.begin(), order.end(), [&](index_t v) { return mesh.vt[v] != invalid_index; }), order.end());
+  std::vector<std::size_t> region_count(regions.size(), 0);  // points of `order` per rank
+  for (const index_t v : order) ++region_count[rank[owner[v]]];
 
   std::vector<index_t> stack;
   std::vector<index_t> failed;
@@ -1634,5 +1709,26 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
   }
   return out;
 }
+
+}  // namespace
+
+ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
+                                  std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
+                                  const ReinsertOptions& options, std::span<const float> normals,
+                                  std::span<const std::uint8_t> boundary) {
+  return reinsert_with_order(points, graph, owner, hop, site_mesh, options, normals, boundary, nullptr);
+}
+
+namespace detail {
+
+ReconstructedMesh reinsert_points_in_order(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
+                                           std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
+                                           const ReinsertOptions& options, std::span<const float> normals,
+                                           std::span<const std::uint8_t> boundary, InsertionOrder&& order) {
+  InsertionOrder o = std::move(order);
+  return reinsert_with_order(points, graph, owner, hop, site_mesh, options, normals, boundary, &o);
+}
+
+}  // namespace detail
 
 }  // namespace lfsrecon

@@ -1,7 +1,10 @@
 // The whole reconstruction (Algorithm 1 of Dumitriu et al. with the boundary-aware step 1 of
 // Scheffer & Vahrenhold): kNN -> φ -> neighbourhood graph -> hop-stable subsample -> graph Voronoi
 // -> certified adjacencies -> faces -> reinsertion, each stage a free function of its own header;
-// this header only chains them, times them, reports progress and collects diagnostics.
+// this header only chains them, times them, reports progress and collects diagnostics. The
+// stages run one after the other on the calling thread, each parallel inside; the reinsertion's
+// insertion order, which needs only the coordinates and the Voronoi regions, is built by a task
+// beside the adjacency and faces stages, and any wait for it counts as reinsertion time.
 //
 // Contract: the output mesh's vertices are the input points, in input order (mesh.vertices has
 // 3n doubles, also for points that are not used). Points with a non-finite coordinate, duplicates
