@@ -238,6 +238,33 @@ TEST(FindOutliers, PairsHidingEachOtherAreFlaggedByTheNeighboursPlanes) {
   EXPECT_EQ(count_flags(k), s.size() - n0) << "no sphere point flagged";
 }
 
+// Points in the plane of a jittered grid, 4-4.5 spacings outside its edges and corner: each one's
+// row is a patch of the grid's border none of whose members has it within its own 16th-neighbour
+// distance (about 3 spacings at the border). Before the beside-a-sheet test none was flagged: its
+// 16th distance is < 3x the smallest within two hops, and it lies in the planes of its row. The
+// grid itself, a density step 16:1 in the same plane (a sparse grid of 4x the spacing abutting it,
+// whose border points see their own grid's points and are in their rows) and the default
+// beside_fraction < 0 (the test off) leave everything in.
+TEST(FindOutliers, PointsBesideADenserSheetInItsPlaneAreFlagged) {
+  const double h = 0.02;
+  Pts g = grid(60, h);
+  const std::size_t n0 = g.size();
+  const std::vector<Vec3> beside = {{-4 * h, 30 * h, 0}, {63.5 * h, 20 * h, 0}, {40 * h, -4.5 * h, 0},
+                                    {25 * h, 63 * h, 0}, {-3 * h, -3 * h, 0}};
+  for (const Vec3& x : beside) g.add(x);
+  OutlierOptions on;
+  on.beside_fraction = 1.0 / 16;
+  const std::vector<OutlierKind> k = find_outliers(g.view(), knn16(g), on);
+  for (std::size_t i = n0; i < g.size(); ++i) EXPECT_EQ(k[i], OutlierKind::isolated) << "point " << i - n0;
+  EXPECT_EQ(count_flags(k), beside.size()) << "no grid point flagged";
+  EXPECT_EQ(count_flags(find_outliers(g.view(), knn16(g))), 0u) << "without the test (the default): none (the case needs it)";
+
+  Pts step = grid(60, h);
+  for (int j = 0; j < 15; ++j)
+    for (int i = 1; i <= 10; ++i) step.add({-4 * h * i, 4 * h * j + h / 2, 0});
+  EXPECT_EQ(count_flags(find_outliers(step.view(), knn16(step), on)), 0u) << "density step 16:1";
+}
+
 TEST(FindOutliers, DisabledByOptionsInCleanPoints) {
   Pts s = sphere_sample(3000);
   s.add({1000.0, 0.5, -0.25});

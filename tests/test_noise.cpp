@@ -92,10 +92,10 @@ lfsrecon::SurfaceSample perturbed(const Case& c) {
   return s;
 }
 
-Outcome run(const Case& c) {
+Outcome run(const Case& c, const lfsrecon::ReconstructOptions& options = {}) {
   Outcome x;
   x.sample = perturbed(c);
-  x.r = lfsrecon::reconstruct(x.sample.cloud.view());
+  x.r = lfsrecon::reconstruct(x.sample.cloud.view(), options);
   x.t = lfsrecon::mesh_topology(x.r.mesh);
   const std::size_t n = x.sample.cloud.size();
   x.used.assign(n, 0);
@@ -249,17 +249,40 @@ TEST_P(OutliersSphere, TheShapesTopologyAndNoFarOutlierInTheMesh) { expect_no_fa
 INSTANTIATE_TEST_SUITE_P(Issue7, OutliersSphere, ::testing::Values(Case{lfsrecon::Shape::sphere, 0, 0.01}),
                          [](const auto& param_info) { return name(param_info.param); });
 
-// FAILS (measured 2026-12-13 23:30; 50k blue-noise points + 500 outliers; topology right):
-//   disk:   99 outliers in the mesh farther than 1.5 spacings from every disk sample (up to 90.3),
-//           271 more within it. The disk's bounding box is flat, so its outliers lie in its plane:
-//           outside the disk they form a sparse (spacing ~12x the disk's) but planar sample that
-//           joins the disk's boundary - a density step, which the cleaning must keep (the bunny's
-//           density steps), not an outlier it can detect. An honest fixture would draw the disk's
-//           outliers in a box padded in z too.
-//   Möbius: 3 in the mesh farther than 1.5 spacings (3.6 - 5.5), 5 more within it: all past the
-//           strip's boundary, in the plane of the strip there, with no outlier among their
-//           neighbours - planar again, and one-sidedness (neighbours' centroid > 0.6-0.7 r) would
-//           flag 2-23 of bunny00's points near its density steps.
+// The Möbius strip with the cleaning's opt-in beside-a-sheet test (OutlierOptions::beside_fraction:
+// a one-sided row none of whose members has the point within its own k-th-neighbour distance):
+// measured 2026-12-20, 495 of 500 reported (492 without it), none of the 50k strip points, none
+// farther than 1.5 spacings in the mesh. With the default options see OutliersFlat below.
+lfsrecon::ReconstructOptions beside_a_sheet_on() {
+  lfsrecon::ReconstructOptions o;
+  o.clean.outliers.beside_fraction = 1.0 / 16;
+  return o;
+}
+class OutliersMoebius : public Outliers {};
+TEST_P(OutliersMoebius, WithTheBesideASheetTestNoFarOutlierInTheMesh) {
+  expect_no_far_outlier_in_the_mesh(run(GetParam(), beside_a_sheet_on()));
+}
+INSTANTIATE_TEST_SUITE_P(Issue7, OutliersMoebius, ::testing::Values(Case{lfsrecon::Shape::moebius, 0, 0.01}),
+                         [](const auto& param_info) { return name(param_info.param); });
+
+// FAILS with the default options (50k blue-noise points + 500 outliers; topology right).
+// Möbius (measured 2026-12-13 23:30): 3 in the mesh farther than 1.5 spacings (3.6 - 5.5), 5 more
+// within it: all past the strip's boundary, in the plane of the strip there, with no outlier among
+// their neighbours - planar; the opt-in test above catches them, but the default leaves it off
+// because on real scans it takes surface points too (clean_points.cpp).
+// Disk: the disk's bounding box
+// is flat, so its outliers lie in its plane: outside the disk they form a sparse (spacing ~12x the
+// disk's) but planar sample that joins the disk's boundary - a density step, which the cleaning must
+// keep (the bunny's density steps), not an outlier it can detect. An honest fixture would draw the
+// disk's outliers in a box padded in z too.
+//   2026-12-13 23:30: 99 in the mesh farther than 1.5 spacings from every disk sample (up to 90.3),
+//   271 more within it; 130 reported.
+//   2026-12-20 (with the opt-in beside-a-sheet test): 78 farther (up to 90.3), 271 within; 151 reported, no disk
+//   point. Left: 68 at 27 - 90 spacings, a Poisson sample of the padding at its own scale (their
+//   rows are one another, planar and two-sided; their k-th distance is 10 - 24x the smallest within
+//   two hops, the bunny's up to 7.5x), and 10 at 1.5 - 3.2 spacings past the boundary, which are in
+//   2 - 7 of their rows' own rows and look like boundary points (d1 / median neighbour d1 1.5 - 3.1
+//   and centroid offset 0.54 - 0.70 r; bunny00's points reach 3.65 and 0.74).
 // Stage: clean (both are what a density step looks like).
 class OutliersFlat : public Outliers {};
 TEST_P(OutliersFlat, DISABLED_TheShapesTopologyAndNoFarOutlierInTheMesh) { expect_no_far_outlier_in_the_mesh(run(GetParam())); }

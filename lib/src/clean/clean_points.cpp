@@ -47,6 +47,22 @@
 //    is thick and holds it anyway); 1/2 instead of 3/4 took 5-6 points of bunny00 and armadillo
 //    lying by another sheet of the surface (6-7 of 16 votes on their own sheet), 3/4 none, with
 //    the same recall. Only the points whose own plane was fitted are put to the vote: k fits each.
+//    Beside a denser sheet (isolated): a point whose row lies to one side of it (neighbours'
+//    centroid > r/2 away, as for the vote) and holds at most beside_fraction (1 of 16) members
+//    that have it within their own k-th-neighbour distance. On a surface sample the kNN relation
+//    is nearly symmetric (measured, k = 16: every point of the 50k blue-noise sphere, disk and
+//    Möbius strip and of kitten is in the rows of >= 4 of its own row, of bunny00's all but one in
+//    >= 2, that one in 1 with a two-sided row); a point a few spacings beside a denser
+//    sheet, in its plane, sees only a patch of that sheet, whose points all have nearer neighbours
+//    of their own - the sheet does not reach it at its own spacing, and nothing on its side is
+//    nearer than the sheet. Neither of the other tests sees it: its r is < 3x the sheet's (2-3x at
+//    4-8 spacings out) and it lies in the sheet's planes. At a real density step the sparse
+//    side's border points have their own side in their rows, and those have them in theirs
+//    (abrupt planar steps of 2x-10x in spacing between jittered grids: no flag added by this test;
+//    bunny00's steps, 0 of 37706). The one lone
+//    partner allowed is the other one of a pair of such points. One-sidedness alone would not do:
+//    0.6-0.7 r flagged 2-23 of bunny00's points by its density steps; the reverse count alone
+//    (<= 1) one. Only one-sided points are counted (O(k) each).
 //  * Several rounds: once the outliers found are removed, the rows of the rest are recomputed and
 //    both criteria applied again - outliers in a clump hide one another (each is "surface" to the
 //    others' planes and spacing) until the clump is thinned.
@@ -65,6 +81,22 @@
 //  disk's bounding box is flat: its outliers lie in its plane, and those outside the disk form a
 //  sparse planar sample joining it, a density step). What is left is noise-like (< 1 spacing) or
 //  planar.
+//  The beside-a-sheet test (2026-12-20, same driver, k = 16): Möbius 50k + 1% 492 -> 495 of 500,
+//  none left in the mesh past the boundary (the 3 at 3.6-5.5 spacings now caught); disk 130 -> 151
+//  (left in the mesh: 68 outliers 27-90 spacings out, a planar Poisson sample of the padding at its
+//  own scale, and 10 at 1.5-3.2 spacings, boundary points to every local measure); sphere 492 of
+//  500 as before; false positives still 0 on the sphere, disk and Möbius samples, bunny00 and kitten.
+//  Gaussian noise along the normal on the 50k sphere removes more of the shell's outer fringe:
+//  sigma 0.1-0.5 spacings 0 -> 0 (0.5: 1 off-surface both), 1: 8 -> 20, 1.5: 12 -> 86, 2: 12 -> 108,
+//  every one more than 2.7 (1) and 1.78 (1.5, 2) sigma, i.e. 2.7-3.6 spacings, off the sphere.
+//  It is an option, off by default, because of what it does on real scans (libcgal-demo's
+//  points_3, the CLI with beside_fraction 1/16 against off, 2026-12-20): points removed radar.xyz
+//  95 -> 128, building.ply 430 -> 446, poste_france.xyz 20 -> 25, sphere_20k.xyz 23 -> 92, the
+//  others (bunny00, kitten, 26 more files) unchanged; of the points it took out of the mesh most lie
+//  on the surface - distance to the nearest vertex still in the mesh, in mean edge lengths: radar
+//  median 2.0 (0.0-9.1), building 2.2 (0.8-7.5), poste_france 0.8 (0.6-3.2) - and radar's mesh
+//  gained a boundary loop (1 -> 2). Losing real points on scans weighs more than catching outliers
+//  a synthetic fixture draws in the surface's plane.
 #include "lfsrecon/clean/clean_points.hpp"
 
 #include <Eigen/Eigenvalues>
@@ -147,6 +179,10 @@ constexpr std::size_t kMaxRow = 128;
 // with 0.25), a boundary point ~0.42 r; the interior points of an area-uniform (Poisson) sample pass
 // the 0.25 r of the own-plane test by the thousand and made the vote 6x the cost of the rest.
 constexpr double kVoteOffset = 0.5;  // rows longer than this (k > 128) use their first 128 entries
+// The beside-a-sheet test needs rows long enough for "(almost) none of them" to mean something: with
+// a handful of neighbours, zero reverse ones can happen by chance at a boundary (not measured; the
+// default k is 16, and k < 8 leaves the test out).
+constexpr std::size_t kBesideMinRow = 8;
 
 struct Plane {
   Eigen::Vector3d centre, normal;
@@ -409,6 +445,22 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
       for (index_t j : knn.neighbours(i))
         if (j != invalid_index && cnt < kMaxRow) centroid += points.point(j) - points.point(i), ++cnt;
       const double offset = cnt < 3 ? 0.0 : (centroid / static_cast<double>(cnt)).norm();
+      // Beside a denser sheet: the row lies to one side of p and (almost) none of its members has
+      // p within its own k-th-neighbour distance, i.e. p is a neighbour of none of its neighbours:
+      // the sheet they sample does not reach p at their own spacing, and nothing on p's side is
+      // nearer. Reverse neighbours are counted by distance (d(p, q) <= r(q)), ties counted in.
+      if (cnt >= kBesideMinRow && offset > kVoteOffset * r[i] && options.beside_fraction >= 0) {
+        const std::span<const double> d2 = knn.distances2(i);
+        std::size_t reverse = 0, a = 0;
+        for (index_t j : knn.neighbours(i)) {
+          if (j == invalid_index || a == kMaxRow) break;
+          reverse += d2[a++] <= kth_dist2(knn, j);
+        }
+        if (static_cast<double>(reverse) <= options.beside_fraction * static_cast<double>(cnt)) {
+          kind[i] = OutlierKind::isolated;
+          continue;
+        }
+      }
       if (!(r[i] > options.isolation_ratio * m[i])) {
         if (cnt < 3 || offset <= options.residual_spacing * r[i]) continue;
         if (!plane_test(i, e, thickness)) continue;

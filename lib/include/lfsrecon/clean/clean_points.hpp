@@ -13,8 +13,10 @@
 //    the coordinates, not of the input order.
 //  * find_outliers: per point a flag from its kNN row (criterion and its justification in
 //    clean_points.cpp): isolated (k-th-neighbour distance far larger than the smallest within a
-//    few hops) or off-surface (far from the plane of its neighbours compared with their own
-//    thickness, or far from the planes of most of its neighbours' own neighbourhoods).
+//    few hops, or its row to one side and (almost) none of its members having it within their own
+//    k-th-neighbour distance: beside a denser sheet) or off-surface (far from the plane of its
+//    neighbours compared with their own thickness, or far from the planes of most of its
+//    neighbours' own neighbourhoods).
 //  * clean_points chains them: exact duplicates out, kNN, near duplicates and outliers out; after
 //    a removal the kNN of the rest is recomputed and outliers searched again (at most
 //    OutlierOptions::rounds rounds). Its kNN rows index `kept`. Clean input costs one kNN pass.
@@ -62,6 +64,12 @@ struct OutlierOptions {
   /// ...or, for a point its own plane keeps: off the planes of more than vote_fraction of its
   /// unflagged neighbours by the same bound (their thickness, the larger of the two r). >= 1: no vote.
   double vote_fraction = 0.75;
+  /// Beside a denser sheet (isolated): its neighbours' centroid farther than r/2 from it (one side)
+  /// and at most beside_fraction of them have it within their own k-th-neighbour distance (1/16:
+  /// two outliers side by side count each other). Needs k >= 8; < 0: off. Off by default: it
+  /// catches synthetic outliers lying in a surface's plane past its boundary, but on real scans it
+  /// also takes points that lie on the surface (clean_points.cpp has the figures).
+  double beside_fraction = -1;
   /// Detection rounds (clean_points): after a round that removed points, the kNN of the rest is
   /// recomputed and the criteria applied again, since outliers hide one another.
   unsigned rounds = 3;
