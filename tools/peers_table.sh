@@ -160,7 +160,10 @@ fi
 # --- build the peers (heavy headers: one job, niced) ----------------------------------------------
 if [ "$do_build" -eq 1 ]; then
   cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DLFSRECON_BUILD_TESTS=OFF >/dev/null
-  if ! ninja -C "$build" -t targets all 2>/dev/null | grep -q '^peers:'; then
+  # The list is read whole: `grep -q` would stop at the first match and, under pipefail, ninja's
+  # SIGPIPE would turn a found target into "not found".
+  targets="$(ninja -C "$build" -t targets all 2>/dev/null || true)"
+  if ! grep -q '^peers:' <<<"$targets"; then
     say "no peer found by CMake: install them with 'bash tools/setup.sh --peers'"; exit 1
   fi
   nice -n 10 ninja -C "$build" -j1 peers >&2
