@@ -1246,8 +1246,6 @@ std::uint64_t morton_in_box(const Vec3& p, const Vec3& lo, const Vec3& ext, bool
   return code;
 }
 
-Vec3 point_of(const PointView& points, index_t v) { return Vec3(points.coord(v, 0), points.coord(v, 1), points.coord(v, 2)); }
-
 // The owned points of insertion_order() in index order, the unowned ones aside; validates owner and hop.
 void collect_owned(std::span<const index_t> owner, std::span<const std::uint32_t> hop, detail::InsertionOrder& o) {
   const std::size_t n = owner.size();
@@ -1302,12 +1300,12 @@ void sort_insertion_order(const PointView& points, std::span<const index_t> owne
   // at 1e6 points).
   Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
   for (const index_t v : regions)
-    if (owns_points[v]) lo = lo.cwiseMin(point_of(points, v)), hi = hi.cwiseMax(point_of(points, v));
+    if (owns_points[v]) lo = lo.cwiseMin(points.point(v)), hi = hi.cwiseMax(points.point(v));
   o.lo = lo;
   o.ext = (hi - lo).cwiseMax(Vec3::Constant(std::numeric_limits<double>::min()));
   std::vector<std::pair<std::uint64_t, index_t>> by_code;
   by_code.reserve(regions.size());
-  for (const index_t v : regions) by_code.emplace_back(morton_in_box(point_of(points, v), o.lo, o.ext, false), v);
+  for (const index_t v : regions) by_code.emplace_back(morton_in_box(points.point(v), o.lo, o.ext, false), v);
   std::sort(by_code.begin(), by_code.end(), [&](const auto& a, const auto& b) {
     return a.first != b.first ? a.first < b.first : key_less(a.second, b.second);
   });
