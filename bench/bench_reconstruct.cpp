@@ -4,11 +4,17 @@
 // the 1-thread run is the baseline for the parallel speed-up; `seq_reinsert:1` runs the
 // reinsertion sequentially (region_points = 0), the baseline of the region-parallel one in the
 // same run. Samples are generated once per (shape, n) outside the timed loop.
+// BM_InputOrder: the torus at 1e6 points in the sampler's order and shuffled, each with and
+// without ReconstructOptions::reorder_spatially - the working copy in spatial order against the
+// stages reading the input's order, in the same run.
 // Run: bench_reconstruct --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <map>
+#include <random>
 #include <utility>
+#include <vector>
 
 #include "lfsrecon/core/parallel.hpp"
 #include "lfsrecon/mesh/reconstruct.hpp"
@@ -57,6 +63,44 @@ void BM_Reconstruct(benchmark::State& state, Shape shape) {
   state.counters["unused"] = static_cast<double>(unused);
   state.counters["points_per_s"] = benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
 }
+
+// The torus sample with its points in a fixed random order (cached).
+const std::vector<double>& shuffled_torus(std::size_t n) {
+  static std::map<std::size_t, std::vector<double>> cache;
+  auto it = cache.find(n);
+  if (it != cache.end()) return it->second;
+  const PointView v = fixture(Shape::torus, n).cloud.view();
+  std::vector<std::size_t> perm(v.size());
+  for (std::size_t i = 0; i < perm.size(); ++i) perm[i] = i;
+  std::mt19937_64 rng(11);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  std::vector<double> xyz(3 * v.size());
+  for (std::size_t i = 0; i < perm.size(); ++i)
+    for (int d = 0; d < 3; ++d) xyz[3 * i + static_cast<std::size_t>(d)] = v.coord(perm[i], d);
+  return cache.emplace(n, std::move(xyz)).first->second;
+}
+
+void BM_InputOrder(benchmark::State& state) {
+  const std::size_t n = static_cast<std::size_t>(state.range(0));
+  const bool shuffled = state.range(1) != 0;
+  ReconstructOptions options;
+  options.reorder_spatially = state.range(2) != 0;
+  const PointView view = shuffled ? PointView(shuffled_torus(n).data(), n) : fixture(Shape::torus, n).cloud.view();
+  std::size_t triangles = 0;
+  for (auto _ : state) {
+    const Reconstruction r = run_with_threads(2, [&] { return reconstruct(view, options); });
+    triangles = r.mesh.triangle_count();
+    benchmark::DoNotOptimize(r.mesh.triangles.data());
+  }
+  state.counters["triangles"] = static_cast<double>(triangles);
+  state.counters["points_per_s"] = benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_InputOrder)
+    ->ArgsProduct({{1000000L}, {0L, 1L}, {0L, 1L}})
+    ->ArgNames({"n", "shuffled", "reorder"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
 
 void args(benchmark::internal::Benchmark* b) {
   for (long n : {100000L, 1000000L})

@@ -101,6 +101,15 @@ TEST_P(ThreadCounts, BitIdenticalFor1238Threads) {
   }
 }
 
+// The stages on the input's own order (ReconstructOptions::reorder_spatially off): every tie-break
+// must still be schedule-free.
+TEST_P(ThreadCounts, BitIdenticalFor1And3ThreadsWithoutTheSpatialOrder) {
+  const lfsrecon::PointCloud& c = input_for(GetParam());
+  lfsrecon::ReconstructOptions o;
+  o.reorder_spatially = false;
+  expect_identical(in_arena(1, c, o), in_arena(3, c, o));
+}
+
 TEST_P(ThreadCounts, BitIdenticalAcrossRepeatedRuns) {
   const lfsrecon::PointCloud& c = input_for(GetParam());
   const lfsrecon::Reconstruction ref = in_arena(2, c);
@@ -133,11 +142,15 @@ std::pair<std::vector<index_t>, lfsrecon::PointCloud> shuffled(const lfsrecon::P
 // Shuffled input: the shuffled point i is the original point perm[i]. Triangles mapped back through
 // perm must form the same set; φ, normals and flags must follow their points; every stage's counts
 // must agree (the first that differs names the stage that depends on the input order).
-void expect_same_mesh_shuffled(const lfsrecon::PointCloud& c, int which) {
+// With reorder_spatially (the default) both runs work on the same spatially sorted copy, so this
+// holds by construction up to exact duplicates; `reorder` false tests the stages' own
+// coordinate-derived tie-breaks on the input's order.
+void expect_same_mesh_shuffled(const lfsrecon::PointCloud& c, int which, bool reorder = true) {
   const std::size_t n = c.size();
   const auto [perm, s] = shuffled(c, which);
-
-  const lfsrecon::Reconstruction a = in_arena(2, c), b = in_arena(2, s);
+  lfsrecon::ReconstructOptions o;
+  o.reorder_spatially = reorder;
+  const lfsrecon::Reconstruction a = in_arena(2, c, o), b = in_arena(2, s, o);
   auto canonical = [](std::vector<std::array<index_t, 3>> t) {
     for (auto& x : t) std::sort(x.begin(), x.end());
     std::sort(t.begin(), t.end());
@@ -186,6 +199,9 @@ void expect_same_mesh_shuffled(const lfsrecon::PointCloud& c, int which) {
 }
 
 TEST_P(Shuffle, ShuffledInputGivesTheSameMesh) { expect_same_mesh_shuffled(input_for(GetParam()), GetParam()); }
+TEST_P(Shuffle, ShuffledInputGivesTheSameMeshWithoutTheSpatialOrder) {
+  expect_same_mesh_shuffled(input_for(GetParam()), GetParam(), false);
+}
 
 // Noisy random samples: area-uniform 6000-point hemispheres, seeds 1-4, normal noise 0, 0.5 and 1
 // spacing. (Found by this session's reviewer, measured 2026-12-18 18:12: at 0.5 spacing seeds 1
@@ -205,7 +221,9 @@ TEST(ShuffleNoisySample, ShuffledNoisyHemisphereGivesTheSameMesh) {
       o.seed = seed;
       o.noise = noise;
       o.compute_sampling_radius = false;
-      expect_same_mesh_shuffled(lfsrecon::sample_surface({lfsrecon::Shape::hemisphere}, o).cloud, 1);
+      const lfsrecon::PointCloud c = lfsrecon::sample_surface({lfsrecon::Shape::hemisphere}, o).cloud;
+      expect_same_mesh_shuffled(c, 1);
+      expect_same_mesh_shuffled(c, 1, false);
     }
 }
 

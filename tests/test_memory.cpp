@@ -2,11 +2,13 @@
 // kNN rows without their distances (reconstruct frees them after φ) equals the graph from the full
 // kNN result, for every edge rule and at 1 and 2 threads; reconstruct on an input with non-finite
 // points (the path with index maps back to the input) equals reconstruct on the finite points,
-// relabelled.
+// relabelled; reconstruct on a handed-over vector (freed before the kNN stage) equals reconstruct
+// on a view of the same points, vertices included bit for bit.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -122,6 +124,67 @@ TEST(Memory, NonFiniteInputMapsBackToTheFinitePointsResult) {
   for (const index_t j : ref.excluded) expected.push_back(input_of[j]);
   std::sort(expected.begin(), expected.end());
   EXPECT_EQ(r.excluded, expected);
+}
+
+// The handed-over input: the same result as the view, whatever path the working copy takes -
+// spatial order or not, non-finite points, duplicates (the cleaning's copy replaces the working
+// one), an extreme scale (a scaled copy) and too few points (the early exit).
+void expect_handed_over_equals_view(const std::vector<double>& xyz, const ReconstructOptions& o) {
+  const Reconstruction ref = reconstruct(PointView(xyz.data(), xyz.size() / 3), o);
+  std::vector<double> given = xyz;
+  const Reconstruction r = reconstruct(std::move(given), o);
+  EXPECT_TRUE(given.empty());
+  ASSERT_EQ(r.mesh.vertices.size(), xyz.size());
+  EXPECT_EQ(std::memcmp(r.mesh.vertices.data(), xyz.data(), xyz.size() * sizeof(double)), 0) << "vertices differ";
+  EXPECT_EQ(r.mesh.triangles, ref.mesh.triangles);
+  EXPECT_EQ(r.boundary_loops, ref.boundary_loops);
+  EXPECT_EQ(r.excluded, ref.excluded);
+  ASSERT_EQ(r.phi.size(), ref.phi.size());
+  EXPECT_EQ(std::memcmp(r.phi.data(), ref.phi.data(), r.phi.size() * sizeof(double)), 0) << "phi differs";
+  EXPECT_EQ(r.normals, ref.normals);
+  EXPECT_EQ(r.is_boundary, ref.is_boundary);
+  EXPECT_EQ(r.diagnostics.unused, ref.diagnostics.unused);
+  EXPECT_EQ(r.diagnostics.duplicates, ref.diagnostics.duplicates);
+}
+
+TEST(Memory, HandedOverInputGivesTheViewsResult) {
+  const SurfaceSample s = torus_sample(3000, Sampling::blue);
+  const std::vector<double>& base = s.cloud.xyz;
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  std::vector<double> padded = base;  // non-finite points among the real ones
+  for (std::size_t i = 5; i < padded.size() / 3; i += 211) padded[3 * i + 1] = i % 2 ? nan : -inf;
+  std::vector<double> doubled = base;  // every 50th point twice
+  for (std::size_t i = 0; i < base.size() / 3; i += 50) doubled.insert(doubled.end(), base.begin() + 3 * i, base.begin() + 3 * i + 3);
+  std::vector<double> tiny = padded;  // a working scale of 2^-1000 or so
+  for (double& v : tiny) v = std::ldexp(v, -1000);
+  const std::vector<double> two(base.begin(), base.begin() + 6);
+  for (const bool reorder : {true, false}) {
+    ReconstructOptions o;
+    o.reorder_spatially = reorder;
+    SCOPED_TRACE(reorder ? "spatial order" : "input order");
+    {
+      SCOPED_TRACE("plain");
+      expect_handed_over_equals_view(base, o);
+    }
+    {
+      SCOPED_TRACE("non-finite");
+      expect_handed_over_equals_view(padded, o);
+    }
+    {
+      SCOPED_TRACE("duplicates");
+      expect_handed_over_equals_view(doubled, o);
+    }
+    {
+      SCOPED_TRACE("extreme scale");
+      expect_handed_over_equals_view(tiny, o);
+    }
+    {
+      SCOPED_TRACE("two points");
+      expect_handed_over_equals_view(two, o);
+    }
+  }
+  std::vector<double> ragged(7, 0.0);
+  EXPECT_THROW(reconstruct(std::move(ragged)), Error);
 }
 
 }  // namespace

@@ -184,7 +184,8 @@ void reconstruct_one(const ReconstructArgs& args, const std::string& input, cons
   // Peak RSS at the end of each library stage: sampled when the next stage (or "done") begins.
   std::map<std::string, std::uint64_t, std::less<>> stage_peak;
   std::string current;
-  bar.start(progress_task, label, in.cloud.size());
+  const std::size_t points = in.cloud.size();
+  bar.start(progress_task, label, points);
   options.progress = [&](std::string_view stage, double fraction) {
     if (stage != current) {
       if (!current.empty()) stage_peak[current] = peak_rss_bytes();
@@ -193,7 +194,9 @@ void reconstruct_one(const ReconstructArgs& args, const std::string& input, cons
     bar.update(progress_task, stage, fraction);
     return true;
   };
-  const Reconstruction r = reconstruct(in.cloud.view(), options);
+  // Handed over: the library frees the coordinates once it has its working copy (the memory peak
+  // comes later, in the kNN stage).
+  const Reconstruction r = reconstruct(std::move(in.cloud.xyz), options);
   if (!current.empty()) stage_peak[current] = peak_rss_bytes();
   for (const StageTime& s : r.stages) {
     const auto it = stage_peak.find(s.name);
@@ -214,7 +217,7 @@ void reconstruct_one(const ReconstructArgs& args, const std::string& input, cons
   if (!quiet)
     for (const std::string& w : r.warnings) bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + "warning: " + w);
   if (!quiet)
-    bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + std::to_string(in.cloud.size()) + " points -> " +
+    bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + std::to_string(points) + " points -> " +
                    std::to_string(r.mesh.triangle_count()) + " triangles, " + std::to_string(r.boundary_loops.size()) +
                    " boundary loops, " + (r.orientable ? "orientable" : "non-orientable") + ", written to " + output);
 }

@@ -4,6 +4,7 @@
 #include "lfsrecon/core/parallel.hpp"
 #include "lfsrecon/core/point_cloud.hpp"
 #include "lfsrecon/core/point_view.hpp"
+#include "lfsrecon/core/spatial_order.hpp"
 #include "lfsrecon/core/types.hpp"
 #include "lfsrecon/core/version.hpp"
 #include "lfsrecon/io/atomic_file.hpp"

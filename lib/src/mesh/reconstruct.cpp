@@ -1,6 +1,6 @@
 // Chains the stages of the reconstruction; see mesh/reconstruct.hpp.
-// Non-finite input points are compacted away first, then clean_points removes duplicates and
-// outliers (no stage sees any of them); `work` maps the working indices back to input indices at
+// The finite input points are copied in spatial order first (ReconstructOptions::reorder_spatially),
+// then clean_points removes duplicates and outliers (no stage sees any of them); `work` maps the working indices back to input indices at
 // the end. Points whose φ is degenerate stay in the arrays but have no graph edges, hence no
 // owner, and are skipped by reinsertion.
 #include "lfsrecon/mesh/reconstruct.hpp"
@@ -11,10 +11,13 @@
 #include <cstdio>
 #include <limits>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/task_group.h>
 
 #include "lfsrecon/clean/clean_points.hpp"
 #include "lfsrecon/core/error.hpp"
+#include "lfsrecon/core/spatial_order.hpp"
 #include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
 #include "../core/working_scale.hpp"
 #include "../reinsert/insertion_order.hpp"
@@ -76,7 +79,11 @@ void release(std::vector<T>& v) {
 
 }  // namespace
 
-Reconstruction reconstruct(const PointView& input, const ReconstructOptions& options) {
+namespace {
+
+// `owned`: the caller's array behind `input` (reconstruct(std::vector<double>&&)), freed as soon as
+// the working copy exists; the output's vertices then come from that copy.
+Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* owned, const ReconstructOptions& options) {
   Reconstruction out;
   const std::size_t n_in = input.size();
   if (n_in > std::numeric_limits<index_t>::max() - 1)
@@ -86,51 +93,86 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   // reads it (the kNN table, 12 bytes per neighbour, ends with the graph); the output arrays are
   // allocated at the end, when the stages' arrays are gone; index maps back to the input exist
   // only when points were removed. Measured peaks: reconstruct.hpp.
+  // The working points: the finite ones, copied in spatial order (core/spatial_order.hpp) when
+  // options.reorder_spatially, so that every stage's per-point arrays are read with locality
+  // whatever the input's order; `kept[j]` is the input index of working point j (empty: identity).
   auto finite = [&](std::size_t i) {
     return std::isfinite(input.coord(i, 0)) && std::isfinite(input.coord(i, 1)) && std::isfinite(input.coord(i, 2));
   };
-  std::size_t n_finite = 0;
-  for (std::size_t i = 0; i < n_in; ++i) n_finite += finite(i) ? 1 : 0;
-  // Compact the finite points: `kept[j]` is the input index of working point j (empty: identity).
   std::vector<index_t> kept;
   std::vector<double> compact;
   PointView points = input;
-  if (n_finite != n_in) {
-    kept.reserve(n_finite);
-    out.excluded.reserve(n_in - n_finite);
-    for (std::size_t i = 0; i < n_in; ++i) {
-      if (finite(i))
-        kept.push_back(static_cast<index_t>(i));
-      else
-        out.excluded.push_back(static_cast<index_t>(i));
+  if (options.reorder_spatially) {
+    kept = spatial_order(input);  // the non-finite points last
+    while (!kept.empty() && !finite(kept.back())) {
+      out.excluded.push_back(kept.back());
+      kept.pop_back();
     }
+  } else {
+    std::size_t n_finite = 0;
+    for (std::size_t i = 0; i < n_in; ++i) n_finite += finite(i) ? 1 : 0;
+    if (n_finite != n_in) {
+      kept.reserve(n_finite);
+      out.excluded.reserve(n_in - n_finite);
+      for (std::size_t i = 0; i < n_in; ++i) {
+        if (finite(i))
+          kept.push_back(static_cast<index_t>(i));
+        else
+          out.excluded.push_back(static_cast<index_t>(i));
+      }
+    }
+  }
+  if (!kept.empty() || n_in == 0 || !out.excluded.empty()) {
     compact.resize(3 * kept.size());
-    for (std::size_t j = 0; j < kept.size(); ++j)
-      for (int d = 0; d < 3; ++d) compact[3 * j + static_cast<std::size_t>(d)] = input.coord(kept[j], d);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, kept.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t j = r.begin(); j < r.end(); ++j)
+        for (int d = 0; d < 3; ++d) compact[3 * j + static_cast<std::size_t>(d)] = input.coord(kept[j], d);
+    });
     points = PointView(compact.data(), kept.size());
   }
   out.diagnostics.non_finite = out.excluded.size();
+  // A handed-over input is freed now, before the kNN stage (the memory peak): the working copy
+  // (`compact`, unscaled, kept to the end with `kept`) and the non-finite points set aside (`aside`,
+  // 3 coordinates each, in the order of out.excluded) give the output's vertices back.
+  const bool input_freed = owned != nullptr && points.data() != input.data();
+  std::vector<double> aside;
+  if (input_freed) {
+    aside.reserve(3 * out.excluded.size());
+    for (const index_t i : out.excluded)
+      for (int d = 0; d < 3; ++d) aside.push_back(input.coord(i, d));
+    release(*owned);
+  }
   const std::size_t n = points.size();
   // Extreme scales (core/working_scale.hpp): the stages, whose φ predicates multiply several
   // squared distances, work on a copy scaled by a power of two, and φ is scaled back at the end.
   const int scale_exp = detail::working_scale_exponent(points);
+  std::vector<double> scaled;
   if (scale_exp != 0) {
-    compact = detail::scaled_copy(points, scale_exp);
-    points = PointView(compact.data(), n);
+    scaled = detail::scaled_copy(points, scale_exp);
+    points = PointView(scaled.data(), n);
+    if (!input_freed) release(compact);
   }
 
   // The outputs over the input points: vertices = the input, φ NaN, normals and flags 0 where a
   // point takes no part; filled once nothing else is alive.
   auto fill_vertices = [&] {
     out.mesh.vertices.resize(3 * n_in);
-    for (std::size_t i = 0; i < n_in; ++i)
-      for (int d = 0; d < 3; ++d) out.mesh.vertices[3 * i + static_cast<std::size_t>(d)] = input.coord(i, d);
+    double* v = out.mesh.vertices.data();
+    if (!input_freed) {
+      for (std::size_t i = 0; i < n_in; ++i)
+        for (int d = 0; d < 3; ++d) v[3 * i + static_cast<std::size_t>(d)] = input.coord(i, d);
+      return;
+    }
+    for (std::size_t j = 0; j < kept.size(); ++j) std::copy_n(compact.data() + 3 * j, 3, v + 3 * std::size_t{kept[j]});
+    for (std::size_t e = 0; e < out.diagnostics.non_finite; ++e) std::copy_n(aside.data() + 3 * e, 3, v + 3 * std::size_t{out.excluded[e]});
   };
   StageRunner runner(options.progress, out.stages);
   auto give_up = [&] {  // too few points for any surface: every input point excluded
+    release(scaled);
+    fill_vertices();
+    if (owned != nullptr) release(*owned);
     release(kept);
     release(compact);
-    fill_vertices();
     out.phi.assign(n_in, std::numeric_limits<double>::quiet_NaN());
     out.normals.assign(3 * n_in, 0.0f);
     out.is_boundary.assign(n_in, 0);
@@ -160,14 +202,15 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   auto input_of_kept = [&](std::size_t j) { return kept.empty() ? static_cast<index_t>(j) : kept[j]; };
   for (std::size_t j = 0; j < clean.role.size(); ++j)
     if (clean.role[j] != PointRole::kept) out.excluded.push_back(input_of_kept(j));
-  // work[j]: input index of working point j (empty: identity, the common case).
+  // work[j]: input index of working point j (empty: identity - only without the spatial order and
+  // with nothing removed).
   std::vector<index_t> work;
-  if (clean.kept.size() != n_in) {
+  if (clean.kept.size() != n_in || !kept.empty()) {
     work.resize(clean.kept.size());
     for (std::size_t j = 0; j < work.size(); ++j) work[j] = input_of_kept(clean.kept[j]);
   }
   auto input_of = [&](std::size_t j) { return work.empty() ? static_cast<index_t>(j) : work[j]; };
-  release(kept);
+  if (!input_freed) release(kept);
   release(clean.role);
   const std::size_t nw = clean.kept.size();
   release(clean.kept);
@@ -175,7 +218,8 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   const std::vector<double> clean_xyz = std::move(clean.xyz);
   if (nw != points.size()) {
     points = PointView(clean_xyz.data(), nw);
-    release(compact);
+    release(scaled);
+    if (!input_freed) release(compact);
   }
   if (nw < 3) return give_up();
   KnnResult knn = std::move(clean.knn);
@@ -263,14 +307,13 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   ReconstructedMesh mesh = runner.run(7, [&] {
     side.wait();
     return detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
-                                            lfs.normals, lfs.is_boundary, std::move(order));
+                                            lfs.normals, lfs.is_boundary, std::move(order), false);
   });
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
   graph = NeighbourhoodGraph{};
   voronoi = GraphVoronoi{};
   site_mesh = SiteMesh{};
-  release(mesh.mesh.vertices);  // ours are the input's own coordinates, filled below
 
   // Map working indices back to input indices.
   if (work.empty()) {
@@ -318,12 +361,27 @@ Reconstruction reconstruct(const PointView& input, const ReconstructOptions& opt
   release(lfs.status);
   release(work);
   fill_vertices();
+  if (owned != nullptr) release(*owned);  // read in place to the end (no working copy was made)
   std::sort(out.excluded.begin(), out.excluded.end());
   if (scale_exp != 0)
     for (double& p : out.phi) p = std::ldexp(p, scale_exp);
   out.warnings = result_warnings(out.diagnostics, n_in);
   runner.report("done", 1.0);
   return out;
+}
+
+}  // namespace
+
+Reconstruction reconstruct(const PointView& points, const ReconstructOptions& options) {
+  return reconstruct_impl(points, nullptr, options);
+}
+
+Reconstruction reconstruct(std::vector<double>&& xyz, const ReconstructOptions& options) {
+  if (xyz.size() % 3 != 0)
+    throw Error(ErrorCode::invalid_argument, "reconstruct: " + std::to_string(xyz.size()) +
+                                                 " coordinates are not a whole number of xyz triples");
+  const PointView view(xyz.data(), xyz.size() / 3);
+  return reconstruct_impl(view, &xyz, options);
 }
 
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::size_t input_points) {

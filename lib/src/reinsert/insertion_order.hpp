@@ -27,11 +27,13 @@ struct InsertionOrder {
 [[nodiscard]] InsertionOrder insertion_order(const PointView& points, std::span<const index_t> owner,
                                              std::span<const std::uint32_t> hop);
 
-/// reinsert_points() with its order given (built by insertion_order() on the same points and regions).
+/// reinsert_points() with its order given (built by insertion_order() on the same points and
+/// regions); `with_vertices` false leaves the result's mesh.vertices empty, for a caller that has
+/// the points already (reconstruct: the copy was 24 bytes per point at its memory peak).
 [[nodiscard]] ReconstructedMesh reinsert_points_in_order(const PointView& points, const CsrGraph& graph,
                                                          std::span<const index_t> owner, std::span<const std::uint32_t> hop,
                                                          const SiteMesh& site_mesh, const ReinsertOptions& options,
                                                          std::span<const float> normals, std::span<const std::uint8_t> boundary,
-                                                         InsertionOrder&& order);
+                                                         InsertionOrder&& order, bool with_vertices = true);
 
 }  // namespace lfsrecon::detail

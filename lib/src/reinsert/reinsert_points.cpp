@@ -36,9 +36,34 @@ constexpr std::size_t kSearchTriangles = 96;  // fallback search: triangles arou
 // non-orientable mesh is handled; flips refuse seam edges.
 // The mesh itself; FlipMesh objects operate on it. Several FlipMesh workers share one during the
 // region-parallel phase, each confined to its own region's triangles (see RegionGuard).
+// The points, read in place when the view holds packed doubles (reconstruct's working copy: a
+// second copy here was 24 bytes per point at the pipeline's memory peak), else copied once.
+class PointArray {
+ public:
+  explicit PointArray(const PointView& v) : n_(v.size()) {
+    if (v.scalar_type() == ScalarType::f64 && v.stride_bytes() == 3 * sizeof(double)) {
+      xyz_ = static_cast<const double*>(v.data());
+      return;
+    }
+    owned_.resize(3 * n_);
+    for (std::size_t i = 0; i < n_; ++i)
+      for (int d = 0; d < 3; ++d) owned_[3 * i + static_cast<std::size_t>(d)] = v.coord(i, d);
+    xyz_ = owned_.data();
+  }
+  PointArray(const PointArray&) = delete;  // xyz_ may point into owned_
+  PointArray& operator=(const PointArray&) = delete;
+  [[nodiscard]] Vec3 operator[](std::size_t i) const { return Vec3(xyz_[3 * i], xyz_[3 * i + 1], xyz_[3 * i + 2]); }
+  [[nodiscard]] std::size_t size() const noexcept { return n_; }
+
+ private:
+  std::vector<double> owned_;
+  const double* xyz_ = nullptr;
+  std::size_t n_ = 0;
+};
+
 struct MeshArrays {
-  explicit MeshArrays(std::vector<Vec3>&& pos) : P(std::move(pos)), vt(P.size(), invalid_index) {}
-  std::vector<Vec3> P;
+  explicit MeshArrays(const PointView& points) : P(points), vt(P.size(), invalid_index) {}
+  PointArray P;
   std::vector<Triangle> T;
   std::vector<std::array<index_t, 3>> A;
   std::vector<index_t> vt;
@@ -65,7 +90,7 @@ class FlipMesh {
  public:
   FlipMesh(MeshArrays& m, const ReinsertOptions& opt) : P(m.P), T(m.T), A(m.A), vt(m.vt), N(m.N), F(m.F), opt_(opt) {}
 
-  const std::vector<Vec3>& P;
+  const PointArray& P;
   std::vector<Triangle>& T;
   std::vector<std::array<index_t, 3>>& A;
   std::vector<index_t>& vt;
@@ -1209,19 +1234,13 @@ void add_counts(ReinsertDiagnostics& into, const ReinsertDiagnostics& b) {
   into.flip_cap_reached = into.flip_cap_reached || b.flip_cap_reached;
 }
 
-std::vector<Vec3> copy_points(const PointView& points) {
-  std::vector<Vec3> P(points.size());
-  for (std::size_t i = 0; i < points.size(); ++i) P[i] = points.point(i);
-  return P;
-}
-
 }  // namespace
 
 std::size_t delaunay_flip_pass(const PointView& points, std::vector<Triangle>& triangles, const ReinsertOptions& options) {
   for (const Triangle& t : triangles)
     for (const index_t v : t)
       if (v >= points.size()) throw Error(ErrorCode::invalid_argument, "delaunay_flip_pass: triangle index >= point count");
-  MeshArrays store(copy_points(points));
+  MeshArrays store(points);
   FlipMesh mesh(store, options);
   mesh.build(triangles);
   mesh.flip_cap = 64 * triangles.size() + 1024;
@@ -1349,7 +1368,8 @@ namespace {
 ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
                                       std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
                                       const ReinsertOptions& options, std::span<const float> normals,
-                                      std::span<const std::uint8_t> boundary, detail::InsertionOrder* given) {
+                                      std::span<const std::uint8_t> boundary, detail::InsertionOrder* given,
+                                      bool with_vertices) {
   const std::size_t n = points.size();
   if (graph.vertex_count() != n || owner.size() != n || hop.size() != n)
     throw Error(ErrorCode::invalid_argument, "reinsert_points: graph, owner and hop must have one entry per point (" +
@@ -1359,7 +1379,7 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
       if (v >= n)
         throw Error(ErrorCode::invalid_argument, "reinsert_points: site triangle " + std::to_string(t) + " has an index >= n");
 
-  MeshArrays store(copy_points(points));
+  MeshArrays store(points);
   FlipMesh mesh(store, options);
   // Every order below derives from the points' coordinates, not their positions in the input,
   // so a shuffled input gives the same mesh up to relabelling: site triangles are written in key
@@ -1640,12 +1660,14 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
   ReconstructedMesh out;
   out.diagnostics = mesh.d;
   const std::size_t nt = mesh.T.size();
-  out.mesh.vertices.resize(3 * n);
   out.mesh.triangles.resize(3 * nt);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 16384), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i < r.end(); ++i)
-      for (int c = 0; c < 3; ++c) out.mesh.vertices[3 * i + c] = mesh.P[i][c];
-  });
+  if (with_vertices) {
+    out.mesh.vertices.resize(3 * n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i < r.end(); ++i)
+        for (int c = 0; c < 3; ++c) out.mesh.vertices[3 * i + c] = mesh.P[i][c];
+    });
+  }
   // Orientability: the site mesh was BFS-oriented and every operation keeps orientation, so seam
   // edges exist only in its non-orientable components.
   std::vector<std::uint8_t> used(n, 0);
@@ -1714,7 +1736,7 @@ ReconstructedMesh reinsert_points(const PointView& points, const CsrGraph& graph
                                   std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
                                   const ReinsertOptions& options, std::span<const float> normals,
                                   std::span<const std::uint8_t> boundary) {
-  return reinsert_with_order(points, graph, owner, hop, site_mesh, options, normals, boundary, nullptr);
+  return reinsert_with_order(points, graph, owner, hop, site_mesh, options, normals, boundary, nullptr, true);
 }
 
 namespace detail {
@@ -1722,9 +1744,10 @@ namespace detail {
 ReconstructedMesh reinsert_points_in_order(const PointView& points, const CsrGraph& graph, std::span<const index_t> owner,
                                            std::span<const std::uint32_t> hop, const SiteMesh& site_mesh,
                                            const ReinsertOptions& options, std::span<const float> normals,
-                                           std::span<const std::uint8_t> boundary, InsertionOrder&& order) {
+                                           std::span<const std::uint8_t> boundary, InsertionOrder&& order,
+                                           bool with_vertices) {
   InsertionOrder o = std::move(order);
-  return reinsert_with_order(points, graph, owner, hop, site_mesh, options, normals, boundary, &o);
+  return reinsert_with_order(points, graph, owner, hop, site_mesh, options, normals, boundary, &o, with_vertices);
 }
 
 }  // namespace detail

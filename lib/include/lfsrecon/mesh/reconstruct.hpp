@@ -6,6 +6,9 @@
 // insertion order, which needs only the coordinates and the Voronoi regions, is built by a task
 // beside the adjacency and faces stages, and any wait for it counts as reinsertion time.
 //
+// The stages work on a copy of the finite points in spatial order (core/spatial_order.hpp), so
+// that their per-point arrays are read with locality whatever the input's order (measured, 1e6-point
+// blue-noise torus in its sampler's order, 2 threads: 6.75 s -> 4.10 s; shuffled 7.06 -> 3.98 s).
 // Contract: the output mesh's vertices are the input points, in input order (mesh.vertices has
 // 3n doubles, also for points that are not used). Points with a non-finite coordinate, duplicates
 // (all but one of each cluster of coincident or near-coincident points, see clean/clean_points.hpp),
@@ -23,8 +26,9 @@
 // Memory: each stage's arrays are freed when the last stage reading them ends (the kNN distances
 // after φ, the kNN rows after the graph, the subsample and adjacency before reinsertion, the graph
 // and regions after it) and the outputs are allocated last. Measured peak RSS of the CLI (which
-// holds the input as doubles) on a jittered torus, k = 16, 2 threads: 283 B/point at 1e6 and 1e7
-// points; the peak is inside reinsertion, the kNN stage (12 B per neighbour) comes second.
+// hands its input over, see the second overload) on a jittered torus, k = 16, 2 threads: 283
+// B/point at 1e6 points (2026-12-20), reached in the kNN stage (12 B per neighbour beside the
+// working copy); the reinsertion, the peak before, no longer copies the points or its vertices.
 #pragma once
 #include <cstdint>
 #include <functional>
@@ -64,6 +68,10 @@ struct ReconstructOptions {
   SiteFacesOptions faces{};
   ReinsertOptions reinsert{};
   std::uint64_t seed = 0;                 ///< mixed into the coordinate-derived priorities
+  /// Work on a copy of the points in spatial order (core/spatial_order.hpp) instead of the input's
+  /// order: the same kind of mesh, but every stage reads its arrays with locality on any input
+  /// (off: the stages see the input order, and a shuffled input is much slower).
+  bool reorder_spatially = true;
   ProgressCallback progress{};
 };
 
@@ -118,5 +126,12 @@ struct Reconstruction {
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& diagnostics, std::size_t input_points);
 
 Reconstruction reconstruct(const PointView& points, const ReconstructOptions& options = {});
+
+/// reconstruct() on packed x y z doubles the caller hands over (3n values; the vector is left
+/// empty): the same result, but `xyz` is freed as soon as the working copy exists, before the kNN
+/// stage, so the input does not count twice at the memory peak (24 bytes per point less; the CLI
+/// uses this). Without a working copy (reorder_spatially off, every point finite) it is read in
+/// place and freed at the end. Throws Error(invalid_argument) when xyz.size() is not a multiple of 3.
+Reconstruction reconstruct(std::vector<double>&& xyz, const ReconstructOptions& options = {});
 
 }  // namespace lfsrecon
