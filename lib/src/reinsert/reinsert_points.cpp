@@ -215,12 +215,22 @@ class FlipMesh {
     return false;
   }
 
-  static double cot(const Vec3& apex, const Vec3& p1, const Vec3& p2) {
-    const Vec3 e1 = p1 - apex, e2 = p2 - apex;
+  // cot of the angle between e1 and e2 given their dot product dt (+-1e300 when they are parallel).
+  static double cot(const Vec3& e1, const Vec3& e2, double dt) {
     const double c = e1.cross(e2).norm();
-    const double dt = e1.dot(e2);
     if (!(c > 0)) return dt < 0 ? -1e300 : 1e300;
     return dt / c;
+  }
+  // Whether edge (x, y) with apexes p and w across it fails the intrinsic Delaunay test
+  // cot(angle at p) + cot(angle at w) >= -kFlipTol. Where neither angle is obtuse (both dot
+  // products >= 0, so both cotangents are) it holds without the two square roots: that is most
+  // edges of a good mesh, and this test runs on every edge of every legalisation and global pass.
+  bool fails_delaunay(index_t p, index_t x, index_t y, index_t w) const {
+    const Vec3 pp = P[p], pw = P[w];
+    const Vec3 e1 = P[x] - pp, e2 = P[y] - pp, f1 = P[y] - pw, f2 = P[x] - pw;
+    const double d1 = e1.dot(e2), d2 = f1.dot(f2);
+    if (d1 >= 0 && d2 >= 0) return false;
+    return cot(e1, e2, d1) + cot(f1, f2, d2) < -kFlipTol;
   }
 
   bool allow_fallback = false;  // last retry round: attach even where the mesh folds already
@@ -283,7 +293,7 @@ class FlipMesh {
     }
     const index_t w = T[u][(ku + 2) % 3];
     if (w == p) return false;
-    if (!(cot(P[p], P[x], P[y]) + cot(P[w], P[y], P[x]) < -kFlipTol)) return false;
+    if (!fails_delaunay(p, x, y, w)) return false;
     if (d.flips >= flip_cap) {
       d.flip_cap_reached = true;
       return false;
@@ -381,7 +391,7 @@ class FlipMesh {
       const int ku = slot_of_edge(u, x, y);
       if (ku < 0 || T[u][ku] == x) return true;
       const index_t w = T[u][(ku + 2) % 3];
-      return w == p || cot(P[p], P[x], P[y]) + cot(P[w], P[y], P[x]) < -kFlipTol;
+      return w == p || fails_delaunay(p, x, y, w);
     });
     std::reverse(queue.begin(), queue.end());  // pop_back takes the lowest triangle first
     flip_queue(queue);
