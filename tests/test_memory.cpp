@@ -185,6 +185,15 @@ TEST(Memory, HandedOverInputGivesTheViewsResult) {
   }
   std::vector<double> ragged(7, 0.0);
   EXPECT_THROW(reconstruct(std::move(ragged)), Error);
+  EXPECT_TRUE(ragged.empty());
+  ReconstructOptions bad_k;
+  bad_k.knn.k = 1;
+  for (const bool reorder : {true, false}) {
+    bad_k.reorder_spatially = reorder;
+    std::vector<double> given = base;
+    EXPECT_THROW(reconstruct(std::move(given), bad_k), Error);
+    EXPECT_TRUE(given.empty()) << "handed over, kept after an error (reorder " << reorder << ")";
+  }
 }
 
 }  // namespace

@@ -1,8 +1,9 @@
 // Chains the stages of the reconstruction; see mesh/reconstruct.hpp.
-// The finite input points are copied in spatial order first (ReconstructOptions::reorder_spatially),
-// then clean_points removes duplicates and outliers (no stage sees any of them); `work` maps the working indices back to input indices at
-// the end. Points whose φ is degenerate stay in the arrays but have no graph edges, hence no
-// owner, and are skipped by reinsertion.
+// The finite input points are copied in spatial order first (ReconstructOptions::
+// reorder_spatially), then clean_points removes duplicates and outliers (no stage sees any of
+// them); `work` maps the working indices back to input indices at the end. Points whose φ is
+// degenerate stay in the arrays but have no graph edges, hence no owner, and are skipped by
+// reinsertion.
 #include "lfsrecon/mesh/reconstruct.hpp"
 
 #include <algorithm>
@@ -30,11 +31,12 @@ struct StagePlan {
   const char* name;
   double weight;
 };
-// Shares of the time, measured (1e6 blue-noise torus, 2 threads, 2026-12-13: knn 0.74 s, lfs
-// 0.55, graph 0.35, subsample 0.31, voronoi 0.21, adjacency 0.24, faces 0.15, reinsert 2.45 of
-// 5.0 s), so that a progress bar's time-left estimate is not off by the reinsertion's share.
-constexpr StagePlan kStages[] = {{"knn", 0.15}, {"lfs", 0.11}, {"graph", 0.07}, {"subsample", 0.06},
-                                 {"voronoi", 0.04}, {"adjacency", 0.05}, {"faces", 0.03}, {"reinsert", 0.49}};
+// Shares of the time, measured (1e6-point torus, 2 threads, 2026-12-20, working copy in spatial
+// order: knn 0.71 s, lfs 0.59, graph 0.22, subsample 0.13, voronoi 0.11, adjacency 0.12, faces
+// 0.15, reinsert 1.18 of 3.2 s), so that a progress bar's time-left estimate is not off by the
+// reinsertion's share.
+constexpr StagePlan kStages[] = {{"knn", 0.22}, {"lfs", 0.18}, {"graph", 0.07}, {"subsample", 0.04},
+                                 {"voronoi", 0.035}, {"adjacency", 0.035}, {"faces", 0.05}, {"reinsert", 0.37}};
 
 class StageRunner {
  public:
@@ -377,11 +379,16 @@ Reconstruction reconstruct(const PointView& points, const ReconstructOptions& op
 }
 
 Reconstruction reconstruct(std::vector<double>&& xyz, const ReconstructOptions& options) {
-  if (xyz.size() % 3 != 0)
-    throw Error(ErrorCode::invalid_argument, "reconstruct: " + std::to_string(xyz.size()) +
-                                                 " coordinates are not a whole number of xyz triples");
-  const PointView view(xyz.data(), xyz.size() / 3);
-  return reconstruct_impl(view, &xyz, options);
+  try {
+    if (xyz.size() % 3 != 0)
+      throw Error(ErrorCode::invalid_argument, "reconstruct: " + std::to_string(xyz.size()) +
+                                                   " coordinates are not a whole number of xyz triples");
+    const PointView view(xyz.data(), xyz.size() / 3);
+    return reconstruct_impl(view, &xyz, options);
+  } catch (...) {
+    release(xyz);  // the contract: handed over means gone, whichever way the call ends
+    throw;
+  }
 }
 
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::size_t input_points) {

@@ -128,7 +128,7 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& diagnosti
 Reconstruction reconstruct(const PointView& points, const ReconstructOptions& options = {});
 
 /// reconstruct() on packed x y z doubles the caller hands over (3n values; the vector is left
-/// empty): the same result, but `xyz` is freed as soon as the working copy exists, before the kNN
+/// empty, also when this throws): the same result, but `xyz` is freed as soon as the working copy exists, before the kNN
 /// stage, so the input does not count twice at the memory peak (24 bytes per point less; the CLI
 /// uses this). Without a working copy (reorder_spatially off, every point finite) it is read in
 /// place and freed at the end. Throws Error(invalid_argument) when xyz.size() is not a multiple of 3.
