@@ -14,6 +14,9 @@
 //     peak_B_per_point (VmHWM reached during the call minus the resident size before it, by the
 //     input size; Linux only: the peak is reset through /proc/self/clear_refs) and the stage
 //     times. Memory is not timing noise: the counter is the figure to compare between builds.
+//     input:0 / 1 view float / double xyz, input:2 double xyz handed over (what the CLI does).
+//     Compare them one per process (--benchmark_filter=input:N): even after malloc_trim a run
+//     reuses heap pages the previous one left resident.
 // Thread-safety: single-threaded driver; the library runs in the default arena.
 #include <benchmark/benchmark.h>
 
@@ -27,6 +30,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <numbers>
 #include <string>
 #include <vector>
@@ -138,17 +144,27 @@ long status_kib(const char* key) {
   return -1;
 }
 
+// input: 0 a view of float xyz, 1 a view of double xyz, 2 double xyz handed over
+// (reconstruct(std::vector<double>&&) frees it before the kNN stage). The resident size before the
+// call includes the input, so for 2 the peak above it is what the CLI adds to its input.
 void BM_reconstruct_peak(benchmark::State& state) {
   const auto n = static_cast<std::uint64_t>(state.range(0));
+  const long input = state.range(1);
   const TorusGrid g(n);
   std::vector<float> xyz(3 * n);
   torus_points(g, 0, n, 1, xyz.data());
-  const lfsrecon::PointView view(xyz.data(), n);
+  const std::vector<double> xyz_d(xyz.begin(), xyz.end());
   double peak = 0;
   for (auto _ : state) {
+    std::vector<double> given = input == 2 ? xyz_d : std::vector<double>();
+#if defined(__GLIBC__)
+    malloc_trim(0);  // the previous run's freed heap would otherwise hide this run's peak
+#endif
     const long before = status_kib("VmRSS:");
     { std::ofstream("/proc/self/clear_refs") << "5"; }
-    lfsrecon::Reconstruction r = lfsrecon::reconstruct(view);
+    lfsrecon::Reconstruction r = input == 0   ? lfsrecon::reconstruct(lfsrecon::PointView(xyz.data(), n))
+                                 : input == 1 ? lfsrecon::reconstruct(lfsrecon::PointView(xyz_d.data(), n))
+                                              : lfsrecon::reconstruct(std::move(given));
     benchmark::DoNotOptimize(r.mesh.triangles.data());
     const long hwm = status_kib("VmHWM:");
     if (before >= 0 && hwm >= 0) peak = static_cast<double>(hwm - before) * 1024.0 / static_cast<double>(n);
@@ -156,7 +172,11 @@ void BM_reconstruct_peak(benchmark::State& state) {
   state.counters["peak_B_per_point"] = peak;
   state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(n));
 }
-BENCHMARK(BM_reconstruct_peak)->Arg(100000)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_reconstruct_peak)
+    ->ArgsProduct({{100000}, {0, 1, 2}})
+    ->ArgNames({"n", "input"})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 
