@@ -221,6 +221,18 @@ TEST(Knn, IntegerLatticesFullOfTies) {
   check_cloud(planar_grid(60, 50, 0.3), 20, "grid60x50 h=0.3");
 }
 
+// A lattice jittered by ~1e-9: the squared distances of a shell differ in double but round to the
+// same float, so knn_wspd's float ranking of the own leaf must fall back to the exact order.
+TEST(Knn, DistancesEqualInFloatButNotInDouble) {
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> jitter(-1e-9, 1e-9);
+  Cloud c = lattice3(10, 1.0);
+  for (double& x : c) x += jitter(rng);
+  check_cloud(c, 6, "jittered lattice10");
+  check_cloud(c, 18, "jittered lattice10");
+  check_cloud(c, 26, "jittered lattice10");
+}
+
 TEST(Knn, ExactDuplicates) {
   const Cloud base = uniform_cube(1200, 11);
   check_cloud(repeated(base, 2), 1, "x2");
@@ -313,7 +325,7 @@ TEST(Knn, WspdOptionsStayExact) {
   const PointView v(c.data(), c.size() / 3);
   const Oracle oracle = make_oracle(v, 10);
   for (double s : {2.0, 3.0}) {
-    for (std::size_t leaf : {0u, 40u, 100u}) {
+    for (std::size_t leaf : {0u, 11u, 40u, 100u}) {  // 11 = k + 1, the smallest exact leaf
       lfsrecon::KnnWspdOptions o;
       o.k = 10;
       o.separation = s;

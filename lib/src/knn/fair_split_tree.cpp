@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <string>
@@ -69,10 +70,73 @@ struct Builder {
     std::swap(perm[i], perm[j]);
   }
 
+  // Two points per step in vector registers: six independent min/max chains instead of one
+  // dependent chain per coordinate. min and max are exact, so the box does not depend on the order
+  // (up to the sign of a zero bound, which no distance, gap or midpoint computed from it sees).
   [[nodiscard]] Box box_of(std::size_t b, std::size_t e) const noexcept {
+    using f64x2 = double __attribute__((vector_size(16)));
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    f64x2 lo[3] = {{inf, inf}, {inf, inf}, {inf, inf}};
+    f64x2 hi[3] = {{-inf, -inf}, {-inf, -inf}, {-inf, -inf}};
+    const double* axes[3] = {x, y, z};
+    std::size_t i = b;
+    for (; i + 2 <= e; i += 2) {
+      for (int d = 0; d < 3; ++d) {
+        f64x2 v;
+        std::memcpy(&v, axes[d] + i, sizeof v);
+        lo[d] = v < lo[d] ? v : lo[d];
+        hi[d] = v > hi[d] ? v : hi[d];
+      }
+    }
     Box box;
-    for (std::size_t i = b; i < e; ++i) box.grow(x[i], y[i], z[i]);
+    for (int d = 0; d < 3; ++d) {
+      box.lo[d] = std::min(lo[d][0], lo[d][1]);
+      box.hi[d] = std::max(hi[d][0], hi[d][1]);
+    }
+    if (i < e) box.grow(x[i], y[i], z[i]);
     return box;
+  }
+
+  // Partitions [b, e) into c < mid, then c >= mid; returns the cut. Block partition (Edelkamp &
+  // Weiss, BlockQuicksort 2016): the sides of a block are recorded as offsets without a branch and
+  // misplaced pairs swapped afterwards, since the c < mid test is a coin flip for the branch
+  // predictor (the plain scan spent most of the build in mispredictions). The last <= 2 blocks
+  // are partitioned by the plain scan.
+  [[nodiscard]] std::size_t partition_at(std::size_t b, std::size_t e, const double* c, double mid) const noexcept {
+    constexpr std::size_t block = 64;
+    std::uint8_t off_l[block], off_r[block];
+    std::size_t l = b, r = e;  // [b, l) < mid <= [r, e)
+    std::size_t nl = 0, nr = 0, sl = 0, sr = 0;  // pending offsets and their starts
+    while (r - l > 2 * block) {
+      if (nl == 0) {
+        sl = 0;
+        for (std::size_t t = 0; t < block; ++t) {
+          off_l[nl] = static_cast<std::uint8_t>(t);
+          nl += static_cast<std::size_t>(!(c[l + t] < mid));
+        }
+      }
+      if (nr == 0) {
+        sr = 0;
+        for (std::size_t t = 0; t < block; ++t) {
+          off_r[nr] = static_cast<std::uint8_t>(t);
+          nr += static_cast<std::size_t>(c[r - 1 - t] < mid);
+        }
+      }
+      const std::size_t pairs = std::min(nl, nr);
+      for (std::size_t t = 0; t < pairs; ++t) swap_points(l + off_l[sl + t], r - 1 - off_r[sr + t]);
+      nl -= pairs, nr -= pairs, sl += pairs, sr += pairs;
+      if (nl == 0) l += block;
+      if (nr == 0) r -= block;
+    }
+    // A block with pending offsets lies inside [l, r): the plain scan handles it like the rest.
+    while (true) {
+      while (l < r && c[l] < mid) ++l;
+      while (l < r && !(c[r - 1] < mid)) --r;
+      if (l >= r) break;
+      swap_points(l, r - 1);
+      ++l, --r;
+    }
+    return l;
   }
 
   // Quickselect (Hoare/Wirth) on axis d: afterwards c[i] <= c[t] <= c[j] for i < t < j.
@@ -125,16 +189,7 @@ struct Builder {
     bool balanced = false;
     if (depth < kMidpointDepth) {
       const double mid = box.lo[dim] + 0.5 * extent;
-      std::size_t i = b, j = e;  // [b, i) < mid <= [j, e)
-      while (true) {
-        while (i < j && c[i] < mid) left_box.grow(x[i], y[i], z[i]), ++i;
-        while (i < j && !(c[j - 1] < mid)) right_box.grow(x[j - 1], y[j - 1], z[j - 1]), --j;
-        if (i >= j) break;
-        swap_points(i, j - 1);
-        left_box.grow(x[i], y[i], z[i]), ++i;
-        right_box.grow(x[j - 1], y[j - 1], z[j - 1]), --j;
-      }
-      cut = i;
+      cut = partition_at(b, e, c, mid);
       balanced = cut - b >= min_leaf && e - cut >= min_leaf;
     }
     if (!balanced) {
@@ -142,9 +197,9 @@ struct Builder {
       // (both sides then hold >= min_leaf points because m >= 2 * min_leaf).
       cut = b + m / 2;
       select(b, e, cut, dim);
-      left_box = box_of(b, cut);
-      right_box = box_of(cut, e);
     }
+    left_box = box_of(b, cut);
+    right_box = box_of(cut, e);
     const std::size_t left_id = id + 1;
     const std::size_t right_id = left_id + capacity(cut - b);
     node.left = static_cast<index_t>(left_id);

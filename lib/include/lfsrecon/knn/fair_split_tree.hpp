@@ -55,7 +55,7 @@ struct FairSplitTree {
 };
 
 struct FairSplitTreeOptions {
-  std::size_t min_leaf = 1;               ///< >= 1; knn_wspd uses max(k + 1, its leaf_size option)
+  std::size_t min_leaf = 1;               ///< >= 1; knn_wspd uses >= k + 1 (see its leaf_size option)
   std::size_t parallel_cutoff = 16384;    ///< subtrees smaller than this are built sequentially
 };
 

@@ -21,7 +21,7 @@ namespace lfsrecon {
 struct KnnWspdOptions {
   std::size_t k = 16;
   double separation = 2.0;             ///< WSPD separation s; must be >= 2 for exactness
-  std::size_t leaf_size = 0;           ///< minimum points per leaf; effective max(k + 1, leaf_size)
+  std::size_t leaf_size = 0;           ///< minimum points per leaf: max(k + 1, leaf_size); 0: k + 1 + k/4
   std::size_t parallel_cutoff = 16384; ///< tree/pair recursion runs sequentially below this size
 };
 
