@@ -26,8 +26,8 @@
 // Memory: each stage's arrays are freed when the last stage reading them ends (the kNN distances
 // after φ, the kNN rows after the graph, the subsample and adjacency before reinsertion, the graph
 // and regions after it) and the outputs are allocated last. Measured peak RSS of the CLI (which
-// hands its input over, see the second overload) on a jittered torus, k = 16, 2 threads: 283
-// B/point at 1e6 points (2026-12-20), reached in the kNN stage (12 B per neighbour beside the
+// hands its input over, see the second overload) on a jittered torus, k = 16, 2 threads: 280 / 274
+// / 273 B/point at 1e6 / 1e7 / 3e7 points (2026-12-20), reached in the kNN stage (12 B per neighbour beside the
 // working copy); the reinsertion, the peak before, no longer copies the points or its vertices.
 #pragma once
 #include <cstdint>
