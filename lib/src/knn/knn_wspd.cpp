@@ -190,7 +190,17 @@ inline void prefetch_for_write(const void* p, std::size_t bytes) noexcept {
 // (ifunc): 4-wide distance loops instead of 2-wide gave a 4-8% shorter query phase (1e6 torus,
 // k = 16, one thread, four A/B runs). Same bits: every operation is IEEE-exact and FMA is neither
 // enabled by the avx2 target nor allowed by -ffp-contract=off. ELF x86-64 only (needs ifunc).
-#if defined(__x86_64__) && defined(__ELF__) && (defined(__GNUC__) || defined(__clang__))
+// Not under the sanitizers: an ifunc resolver runs before their runtime is set up (a TSan build of
+// a target_clones function crashes at load time; measured with GCC 12).
+#if defined(__has_feature)
+#if __has_feature(thread_sanitizer) || __has_feature(address_sanitizer) || __has_feature(memory_sanitizer)
+#define LFSRECON_KNN_SANITIZED 1
+#endif
+#endif
+#if defined(__SANITIZE_THREAD__) || defined(__SANITIZE_ADDRESS__)
+#define LFSRECON_KNN_SANITIZED 1
+#endif
+#if defined(__x86_64__) && defined(__ELF__) && (defined(__GNUC__) || defined(__clang__)) && !defined(LFSRECON_KNN_SANITIZED)
 #define LFSRECON_KNN_CLONES __attribute__((target_clones("avx2", "default")))
 #else
 #define LFSRECON_KNN_CLONES
