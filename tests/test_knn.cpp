@@ -487,7 +487,8 @@ TEST(Knn, ExtremeScalesGiveTheUnscaledNeighbours) {
 // Near pairs are buffered while they fit a budget and found by two traversals (count, fill) past
 // it: both ways must give the same CSR, on a surface (few pairs per point) and in a volume (many),
 // for any thread count. Budget 0 forces the two traversals; 1e9 bytes per point never leaves the
-// buffers.
+// buffers. Borrowed memory (knn_wspd lends its distance output) comes first: none, a few chunks
+// then owned ones or the second traversal, or room for every pair.
 TEST(FairSplitTree, NearPairsSameWithAndWithoutBuffers) {
   for (const auto& [cloud, name] : {std::pair{torus(20000, 121), "torus"}, std::pair{uniform_cube(20000, 122), "cube"}}) {
     const PointView v(cloud.data(), cloud.size() / 3);
@@ -501,9 +502,14 @@ TEST(FairSplitTree, NearPairsSameWithAndWithoutBuffers) {
       tbb::task_arena arena(threads);
       arena.execute([&] {
         for (const double budget : {0.0, 1.0, 10.0}) {
-          const auto np = lfsrecon::detail::near_leaf_pairs(t, 2.0, 600, budget);
-          EXPECT_EQ(np.offsets, buffered.offsets) << name << " budget " << budget << " threads " << threads;
-          EXPECT_EQ(np.partners, buffered.partners) << name << " budget " << budget << " threads " << threads;
+          for (const std::size_t lent : {std::size_t{0}, std::size_t{1000}, buffered.partners.size()}) {
+            std::vector<double> borrowed(lent, -1.0);
+            const auto np = lfsrecon::detail::near_leaf_pairs(t, 2.0, 600, budget, borrowed);
+            const std::string what = std::string(name) + " budget " + std::to_string(budget) + " lent " +
+                                     std::to_string(lent) + " threads " + std::to_string(threads);
+            EXPECT_EQ(np.offsets, buffered.offsets) << what;
+            EXPECT_EQ(np.partners, buffered.partners) << what;
+          }
         }
       });
     }

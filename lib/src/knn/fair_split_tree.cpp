@@ -274,9 +274,12 @@ void find_pairs(const FairSplitTree& tree, double c2, std::size_t cutoff, Emit e
 }
 
 // A thread's pair buffer: chunks of one size, so that it holds at most one chunk of slack and never
-// copies itself while it grows (a doubling vector held up to twice its pairs at its peak).
+// copies itself while it grows (a doubling vector held up to twice its pairs at its peak). A chunk
+// is either carved from the borrowed memory or owned; pairs are stored by memcpy because borrowed
+// memory holds doubles.
 struct PairChunks {
-  std::vector<std::unique_ptr<std::uint64_t[]>> chunks;
+  std::vector<std::byte*> chunks;
+  std::vector<std::unique_ptr<std::uint64_t[]>> owned;
   std::size_t fill = ~std::size_t{0};  // pairs in the last chunk (none yet: "full")
 };
 
@@ -347,7 +350,7 @@ FairSplitTree build_fair_split_tree(const PointView& points, const FairSplitTree
 }
 
 NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::size_t parallel_cutoff,
-                          double buffer_bytes_per_point) {
+                          double buffer_bytes_per_point, std::span<double> borrowed) {
   if (!(separation >= 2.0) || !std::isfinite(separation))
     throw Error(ErrorCode::invalid_argument,
                 "near_leaf_pairs: separation " + std::to_string(separation) + " is not a finite value >= 2");
@@ -375,6 +378,12 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
                               static_cast<double>(threads * (leaves + 1) * sizeof(index_t));
   const auto budget_pairs = static_cast<std::size_t>(std::max(0.0, budget_bytes) / sizeof(std::uint64_t));
   const std::size_t chunk = std::clamp<std::size_t>(budget_pairs / (4 * threads), 256, std::size_t{1} << 13);
+  // Borrowed memory first (chunks claimed by one atomic cursor), then owned chunks within the
+  // budget: a volume's pairs (~18 bytes per point) fit the n*k distances knn_wspd lends, so its
+  // pass stays one traversal without raising the peak (1e6 uniform cube, k = 16: the second
+  // traversal was ~11% of the kNN's instructions).
+  const std::size_t borrowed_chunks = borrowed.size() / chunk;
+  std::atomic<std::size_t> next_borrowed{0};
   std::atomic<std::size_t> buffered{0};
   std::atomic<bool> over{false};
   {
@@ -387,14 +396,20 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
       if (over.load(std::memory_order_relaxed)) return;
       PairChunks& pc = buffers.local();
       if (pc.fill >= chunk) {
-        if (buffered.fetch_add(chunk, std::memory_order_relaxed) + chunk > budget_pairs) {
-          over.store(true, std::memory_order_relaxed);
-          return;
+        if (const std::size_t c = next_borrowed.fetch_add(1, std::memory_order_relaxed); c < borrowed_chunks) {
+          pc.chunks.push_back(reinterpret_cast<std::byte*>(borrowed.data() + c * chunk));
+        } else {
+          if (buffered.fetch_add(chunk, std::memory_order_relaxed) + chunk > budget_pairs) {
+            over.store(true, std::memory_order_relaxed);
+            return;
+          }
+          pc.owned.push_back(std::make_unique_for_overwrite<std::uint64_t[]>(chunk));
+          pc.chunks.push_back(reinterpret_cast<std::byte*>(pc.owned.back().get()));
         }
-        pc.chunks.push_back(std::make_unique_for_overwrite<std::uint64_t[]>(chunk));
         pc.fill = 0;
       }
-      pc.chunks.back()[pc.fill++] = (static_cast<std::uint64_t>(la) << 32) | lb;
+      const std::uint64_t pair = (static_cast<std::uint64_t>(la) << 32) | lb;
+      std::memcpy(pc.chunks.back() + sizeof pair * pc.fill++, &pair, sizeof pair);
     });
     for (const std::vector<index_t>& cnt : counts)
       for (std::size_t a = 1; a <= leaves; ++a) np.offsets[a] += cnt[a];
@@ -408,7 +423,8 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
         for (std::size_t c = 0; c < pc.chunks.size(); ++c) {
           const std::size_t m = c + 1 == pc.chunks.size() ? pc.fill : chunk;
           for (std::size_t i = 0; i < m; ++i) {
-            const std::uint64_t p = pc.chunks[c][i];
+            std::uint64_t p;
+            std::memcpy(&p, pc.chunks[c] + sizeof p * i, sizeof p);
             const auto la = static_cast<index_t>(p >> 32), lb = static_cast<index_t>(p & 0xffffffffu);
             np.partners[cursor[la]++] = lb;
             np.partners[cursor[lb]++] = la;

@@ -16,7 +16,8 @@
 // input order) are prefetched for writing when the leaf starts.
 // knn_wspd fills the n*k output with padding in two tasks beside the tree build and the pair
 // search, so that this serial, page-faulting pass overlaps parallel work instead of preceding the
-// query phase (profile at n = 1e6, k = 16: ~15% of the single-thread time).
+// query phase (profile at n = 1e6, k = 16: ~15% of the single-thread time); the filled distance
+// array is then lent to the pair search as its pair buffer.
 // No allocation per point: thread-local scratch (enumerable_thread_specific) sized per leaf.
 // Every row is computed from the same candidates in the same order whatever the schedule, so the
 // bytes do not depend on the thread count.
@@ -379,8 +380,9 @@ KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options) {
   tree_options.parallel_cutoff = options.parallel_cutoff;
   // The padding fill of the n*k output (a serial pass that also takes the arrays' first-touch page
   // faults, ~15% of the single-thread time at n = 1e6, k = 16) runs as two tasks beside the tree
-  // build and the pair search instead of before the parallel query phase, so it no longer limits
-  // the parallel speed-up. Each row is later overwritten in full, so the order is irrelevant.
+  // build (the indices' also beside the pair search) instead of before the parallel query phase,
+  // so it no longer limits the parallel speed-up. Each row is later overwritten in full, so the
+  // order is irrelevant, and the distances' memory can serve the pair search as scratch.
   KnnResult result;
   result.k = options.k;
   result.indices.reserve(n * options.k);
@@ -389,16 +391,22 @@ KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options) {
   detail::advise_huge_pages(result.dist2.data(), n * options.k * sizeof(double));
   detail::FairSplitTree tree;
   detail::NearPairs pairs;
+  // The distance output, filled beside the tree build, is then lent to the pair search as its pair
+  // buffer (every row is overwritten by the queries).
   tbb::parallel_invoke(
       [&] {
-        try {
-          tree = detail::build_fair_split_tree(points, tree_options);
-        } catch (const Error& e) {
-          throw Error(e.code(), std::string("knn_wspd: ") + e.what());
-        }
-        pairs = detail::near_leaf_pairs(tree, options.separation, options.parallel_cutoff);
+        tbb::parallel_invoke(
+            [&] {
+              try {
+                tree = detail::build_fair_split_tree(points, tree_options);
+              } catch (const Error& e) {
+                throw Error(e.code(), std::string("knn_wspd: ") + e.what());
+              }
+            },
+            [&] { result.dist2.assign(n * options.k, detail::knn_inf); });
+        pairs = detail::near_leaf_pairs(tree, options.separation, options.parallel_cutoff, 10.0,
+                                        std::span<double>(result.dist2));
       },
-      [&] { result.dist2.assign(n * options.k, detail::knn_inf); },
       [&] { result.indices.assign(n * options.k, invalid_index); });
   detail::check_tree_for_k(tree, pairs, options.k);
   detail::queries_into(tree, pairs, options.k, result);

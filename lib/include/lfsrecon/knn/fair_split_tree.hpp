@@ -26,6 +26,7 @@
 #pragma once
 #include <algorithm>
 #include <cstddef>
+#include <span>
 #include <vector>
 
 #include "lfsrecon/core/point_view.hpp"
@@ -82,10 +83,13 @@ struct NearPairs {
 
 /// Throws Error(invalid_argument) when separation < 2 or is not finite (the kNN argument needs s >= 2).
 /// Memory beside the tree: the rows (8 bytes per pair) plus, while the CSR is built, a pair buffer
-/// of at most `buffer_bytes_per_point` per point of the tree; past that the first traversal only
-/// counts and a second one fills the rows. The result is the same either way. Time: one FindPairs
-/// traversal (two past the budget), O(pairs log) sorting of the rows.
+/// in `borrowed` (memory the caller overwrites afterwards anyway: knn_wspd lends its distance
+/// output; its contents are garbage on return) and then of at most `buffer_bytes_per_point` per
+/// point of the tree; past that the first traversal only counts and a second one fills the rows.
+/// The result is the same either way. Time: one FindPairs traversal (two past the buffers),
+/// O(pairs log) sorting of the rows.
 NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation = 2.0,
-                          std::size_t parallel_cutoff = 16384, double buffer_bytes_per_point = 10.0);
+                          std::size_t parallel_cutoff = 16384, double buffer_bytes_per_point = 10.0,
+                          std::span<double> borrowed = {});
 
 }  // namespace lfsrecon::detail
