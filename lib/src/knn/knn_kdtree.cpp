@@ -23,11 +23,11 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
-#include <tbb/parallel_sort.h>
 
 #include "../core/working_scale.hpp"
 #include "knn_internal.hpp"
 #include "lfsrecon/core/error.hpp"
+#include "lfsrecon/core/spatial_order.hpp"
 
 namespace lfsrecon {
 namespace detail {
@@ -143,39 +143,15 @@ KnnResult kdtree_impl(const PointView& points, const KnnKdtreeOptions& options) 
     return result;
   }
 
-  // Morton order: bounding box, codes, sort (code, index) — the index makes the order total.
-  double lo[3], hi[3];
-  for (int d = 0; d < 3; ++d) lo[d] = hi[d] = view_coord<T>(base, stride, 0, d);
-  for (std::size_t i = 1; i < n; ++i) {
-    for (int d = 0; d < 3; ++d) {
-      const double c = view_coord<T>(base, stride, i, d);
-      lo[d] = std::min(lo[d], c), hi[d] = std::max(hi[d], c);
-    }
-  }
-  double scale[3];
-  for (int d = 0; d < 3; ++d) scale[d] = hi[d] > lo[d] ? 2097151.0 / (hi[d] - lo[d]) : 0.0;
-  std::vector<std::pair<std::uint64_t, index_t>> keys(n);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i < r.end(); ++i) {
-      std::uint64_t code = 0;
-      for (int d = 0; d < 3; ++d) {
-        const double t = std::clamp((view_coord<T>(base, stride, i, d) - lo[d]) * scale[d], 0.0, 2097151.0);
-        code |= spread21(static_cast<std::uint64_t>(t)) << d;
-      }
-      keys[i] = {code, static_cast<index_t>(i)};
-    }
-  });
-  tbb::parallel_sort(keys.begin(), keys.end());
-  std::vector<index_t> order(n);
+  // Morton order (spatial_order: the Z-order curve of the bounding cube, ties by coordinates).
+  const std::vector<index_t> order = spatial_order(points);
   std::vector<double> sorted(3 * n);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i < r.end(); ++i) {
-      const index_t src = keys[i].second;
-      order[i] = src;
+      const index_t src = order[i];
       for (int d = 0; d < 3; ++d) sorted[3 * i + d] = view_coord<T>(base, stride, src, d);
     }
   });
-  std::vector<std::pair<std::uint64_t, index_t>>().swap(keys);
 
   using Adaptor = StridedAdaptor<double>;
   const Adaptor adaptor{reinterpret_cast<const unsigned char*>(sorted.data()), 3 * sizeof(double), n};

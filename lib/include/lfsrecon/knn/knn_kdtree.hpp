@@ -8,9 +8,10 @@
 // distance) collects every tie and the row is sorted by (dist2, index).
 // Complexity: O(n log n) build (sequential in 1.4.3) + n queries of O(log n + k) expected.
 // Queries run with tbb::parallel_for in the caller's arena; results identical for any thread count.
-// morton_order: sort the points by Morton code of their quantised coordinates, build the tree on
-// the sorted double copy (24 B/point + 12 B/point for the order) and query in that order, which
-// makes consecutive queries touch the same tree nodes (the strongest nanoflann baseline).
+// morton_order: sort the points by spatial_order (Morton code over their bounding cube), build the
+// tree on the sorted double copy (24 B/point + 4 B/point for the order; spatial_order's 16 while
+// it sorts) and query in that order, which makes consecutive queries touch the same tree nodes
+// (the strongest nanoflann baseline).
 #pragma once
 #include <cstddef>
 
