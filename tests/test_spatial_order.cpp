@@ -1,7 +1,7 @@
 // spatial_order (core/spatial_order.hpp): a permutation, local (consecutive points are near),
 // a function of the coordinates only (a shuffled input gives the same sequence of points), exact
-// duplicates in input order, non-finite points last, the same for any thread count, and safe at
-// the ends of the double range.
+// duplicates in input order, non-finite points last, the same for any thread count, safe at
+// the ends of the double range, and as local beside a far outlier as without it.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -95,6 +95,29 @@ TEST(SpatialOrder, NonFinitePointsComeLastInInputOrder) {
   std::vector<index_t> identity(10);
   std::iota(identity.begin(), identity.end(), index_t{0});
   EXPECT_EQ(o2, identity);
+}
+
+// One far point shrinks the grid into one or a few cells of the outlier's cube. Their runs are
+// re-coded over their own cubes, so the grid stays as local as alone (coordinate order within a
+// cell would step ~1.2 / 120 rows = a whole row per point); with the outlier at +1e7 the grid
+// lies in the first cell (its side is 1e7 / 2^21 = 4.8 > 1.2) and keeps exactly its order.
+TEST(SpatialOrder, AFarOutlierKeepsTheRestLocal) {
+  const std::vector<double> grid = shuffled_grid(5);
+  const std::size_t n = grid.size() / 3;
+  const std::vector<index_t> alone = spatial_order(PointView(grid.data(), n));
+  for (const double far : {1e7, -1e12, 1e300}) {
+    std::vector<double> xyz = grid;
+    xyz.insert(xyz.end(), {far, far, 0.5 * far});
+    const std::vector<index_t> order = spatial_order(PointView(xyz.data(), n + 1));
+    ASSERT_TRUE(is_permutation_of_n(order, n + 1));
+    std::vector<index_t> rest;
+    for (index_t i : order)
+      if (i != n) rest.push_back(i);
+    if (far == 1e7) {
+      EXPECT_EQ(rest, alone);
+    }
+    EXPECT_LT(mean_step(grid, rest), 3 * 0.0102) << "outlier at " << far;
+  }
 }
 
 TEST(SpatialOrder, SameForAnyThreadCount) {

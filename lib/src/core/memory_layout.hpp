@@ -1,9 +1,11 @@
 // Internal helpers shared by the stages that lay big arrays out for the cache: the Morton
-// interleave of 21-bit quantised coordinates, and transparent-huge-page advice for arrays about
-// to be filled. Header-only, no state; not installed.
+// interleave of 21-bit quantised coordinates, the bounding box such codes quantise over, and
+// transparent-huge-page advice for arrays about to be filled. Header-only, no state; not installed.
 #pragma once
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 
 #if defined(__linux__)
 #include <sys/mman.h>
@@ -22,6 +24,23 @@ namespace lfsrecon::detail {
   v = (v | v << 2) & 0x1249249249249249ULL;
   return v;
 }
+
+/// Axis-aligned bounding box, empty (lo = +inf, hi = -inf) until grown. min / max are exact, so
+/// boxes merged in any order (a parallel reduction) are the same.
+struct Box3 {
+  double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                  std::numeric_limits<double>::infinity()};
+  double hi[3] = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+                  -std::numeric_limits<double>::infinity()};
+  void grow(double px, double py, double pz) noexcept {
+    lo[0] = std::min(lo[0], px), hi[0] = std::max(hi[0], px);
+    lo[1] = std::min(lo[1], py), hi[1] = std::max(hi[1], py);
+    lo[2] = std::min(lo[2], pz), hi[2] = std::max(hi[2], pz);
+  }
+  void merge(const Box3& b) noexcept {
+    for (int d = 0; d < 3; ++d) lo[d] = std::min(lo[d], b.lo[d]), hi[d] = std::max(hi[d], b.hi[d]);
+  }
+};
 
 /// Marks the 2 MiB-aligned interior of [p, p + bytes) as a transparent-huge-page candidate before
 /// it is first touched: in "madvise" THP mode this cuts the first-touch page faults of big arrays

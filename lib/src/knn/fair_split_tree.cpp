@@ -21,26 +21,14 @@
 #include <tbb/parallel_invoke.h>
 #include <tbb/task_arena.h>
 
+#include "../core/memory_layout.hpp"
 #include "knn_internal.hpp"
 #include "lfsrecon/core/error.hpp"
 
 namespace lfsrecon::detail {
 namespace {
 
-struct Box {
-  double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
-                  std::numeric_limits<double>::infinity()};
-  double hi[3] = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
-                  -std::numeric_limits<double>::infinity()};
-  void grow(double px, double py, double pz) noexcept {
-    lo[0] = std::min(lo[0], px), hi[0] = std::max(hi[0], px);
-    lo[1] = std::min(lo[1], py), hi[1] = std::max(hi[1], py);
-    lo[2] = std::min(lo[2], pz), hi[2] = std::max(hi[2], pz);
-  }
-  void merge(const Box& b) noexcept {
-    for (int d = 0; d < 3; ++d) lo[d] = std::min(lo[d], b.lo[d]), hi[d] = std::max(hi[d], b.hi[d]);
-  }
-};
+using Box = Box3;
 
 // Beyond this depth every split is a median split, which bounds the depth by
 // kMidpointDepth + log2(n) even for adversarial (e.g. geometrically spaced) inputs.

@@ -12,11 +12,14 @@
 namespace lfsrecon {
 
 /// The permutation of [0, n) that sorts the points by the Morton code of their coordinates,
-/// quantised to 21 bits per axis over the bounding cube of the finite points; equal codes are
+/// quantised to 21 bits per axis over the bounding cube of the finite points. A run of more than
+/// 32 equal codes (a cluster far smaller than the cube, e.g. a cloud beside one far outlier) is
+/// ordered the same way over its own bounding cube, recursively; the remaining equal codes are
 /// ordered by (x, y, z), then by index, so the order depends on the coordinates alone and only
 /// exact duplicates keep their input order. Points with a non-finite coordinate come last, in
 /// input order. Deterministic for any thread count (parallel, in the caller's arena).
-/// Time O(n log n), memory 16 bytes per point beside the result.
+/// Time O(n log n) (a refined run is sorted again: one level per 2^21-fold size step of the
+/// clusters), memory 16 bytes per point beside the result.
 [[nodiscard]] std::vector<index_t> spatial_order(const PointView& points);
 
 }  // namespace lfsrecon
