@@ -1,7 +1,7 @@
 // Chains the stages of the reconstruction; see mesh/reconstruct.hpp.
 // The finite input points are copied in spatial order first (ReconstructOptions::
 // reorder_spatially), then clean_points removes duplicates and outliers (no stage sees any of
-// them); `work` maps the working indices back to input indices at the end. Points whose φ is
+// them); `work_map` maps the working indices back to input indices at the end. Points whose φ is
 // degenerate stay in the arrays but have no graph edges, hence no owner, and are skipped by
 // reinsertion.
 #include "lfsrecon/mesh/reconstruct.hpp"
@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <span>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -204,14 +205,24 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   auto input_of_kept = [&](std::size_t j) { return kept.empty() ? static_cast<index_t>(j) : kept[j]; };
   for (std::size_t j = 0; j < clean.role.size(); ++j)
     if (clean.role[j] != PointRole::kept) out.excluded.push_back(input_of_kept(j));
-  // work[j]: input index of working point j (empty: identity - only without the spatial order and
-  // with nothing removed).
+  // work_map[j]: input index of working point j (empty: identity - only without the spatial order
+  // and with nothing removed). When the cleaning removed nothing it is `kept` itself: moved, or,
+  // when `kept` must live on for the vertices of a handed-over input, viewed (4 B per point less).
   std::vector<index_t> work;
-  if (clean.kept.size() != n_in || !kept.empty()) {
+  std::span<const index_t> work_map;
+  if (clean.kept.size() == clean.role.size() && !kept.empty()) {
+    if (input_freed) {
+      work_map = kept;
+    } else {
+      work = std::move(kept);
+      work_map = work;
+    }
+  } else if (clean.kept.size() != n_in || !kept.empty()) {
     work.resize(clean.kept.size());
     for (std::size_t j = 0; j < work.size(); ++j) work[j] = input_of_kept(clean.kept[j]);
+    work_map = work;
   }
-  auto input_of = [&](std::size_t j) { return work.empty() ? static_cast<index_t>(j) : work[j]; };
+  auto input_of = [&](std::size_t j) { return work_map.empty() ? static_cast<index_t>(j) : work_map[j]; };
   if (!input_freed) release(kept);
   release(clean.role);
   const std::size_t nw = clean.kept.size();
@@ -318,20 +329,20 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   site_mesh = SiteMesh{};
 
   // Map working indices back to input indices.
-  if (work.empty()) {
+  if (work_map.empty()) {
     out.mesh.triangles = std::move(mesh.mesh.triangles);
   } else {
     out.mesh.triangles.resize(mesh.mesh.triangles.size());
-    for (std::size_t t = 0; t < mesh.mesh.triangles.size(); ++t) out.mesh.triangles[t] = work[mesh.mesh.triangles[t]];
+    for (std::size_t t = 0; t < mesh.mesh.triangles.size(); ++t) out.mesh.triangles[t] = work_map[mesh.mesh.triangles[t]];
     release(mesh.mesh.triangles);
   }
   out.boundary_loops = std::move(mesh.boundary_loops);
-  if (!work.empty())
+  if (!work_map.empty())
     for (auto& loop : out.boundary_loops)
-      for (index_t& v : loop) v = work[v];
+      for (index_t& v : loop) v = work_map[v];
   std::vector<std::uint8_t> used(n_in, 0);
   for (index_t v : out.mesh.triangles) used[v] = 1;
-  if (work.empty()) {
+  if (work_map.empty()) {
     out.phi = std::move(lfs.phi);
     out.normals = std::move(lfs.normals);
     out.is_boundary = std::move(lfs.is_boundary);
@@ -340,7 +351,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     out.normals.assign(3 * n_in, 0.0f);
     out.is_boundary.assign(n_in, 0);
     for (std::size_t j = 0; j < nw; ++j) {
-      const index_t i = work[j];
+      const index_t i = work_map[j];
       out.phi[i] = lfs.phi[j];
       for (std::size_t d = 0; d < 3; ++d) out.normals[3 * i + d] = lfs.normals[3 * j + d];
       out.is_boundary[i] = lfs.is_boundary[j];
