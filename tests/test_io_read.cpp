@@ -605,6 +605,65 @@ TEST(PlyRead, StreamedLargeFilesMatchTheInMemoryReader) {
       }
 }
 
+// The scanner layout float x y z nx ny nz in native byte order has its own vectorised decoder (four
+// records per step in blocks of 512; only a block with a NaN/Inf coordinate is decoded again, by the
+// scalar loop). Checked against the scalar definition with one non-finite value per block, so that
+// each lane's test is what flags its block: each of the 12 (record of the four, coordinate) lanes in
+// the first 12 blocks (in memory: blocks from record 0), then in a block's last group, and the last
+// record (a group tail); extreme finite values; NaN normals (kept). In memory and streamed (the
+// larger file spans several read chunks).
+TEST(PlyRead, VectorisedFloatLayoutMatchesTheScalarDefinition) {
+  const float bad_values[] = {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
+                              -std::numeric_limits<float>::infinity(), std::bit_cast<float>(0xff800001u)};
+  const float extremes[] = {std::numeric_limits<float>::max(), -std::numeric_limits<float>::max(),
+                            std::numeric_limits<float>::denorm_min(), -0.0f, std::numeric_limits<float>::min()};
+  const char* format = std::endian::native == std::endian::little ? "binary_little_endian" : "binary_big_endian";
+  for (const std::size_t n : {std::size_t{24 * 512 + 7}, std::size_t{50001}}) {  // < 1 MiB; > 1 MiB
+    SCOPED_TRACE(n);
+    std::vector<std::array<float, 6>> recs(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto f = static_cast<float>(i);
+      recs[i] = {f * 0.5f, -f, 1.0f / (f + 1.0f), 0.25f, -0.5f, static_cast<float>(i % 7)};
+      if (i % 41 == 3) recs[i][(i / 41) % 3] = extremes[(i / 41) % 5];
+      if (i % 53 == 1) recs[i][3 + i % 3] = std::numeric_limits<float>::quiet_NaN();
+    }
+    for (std::size_t b = 0; 512 * b + 512 <= n; ++b) {
+      const std::size_t lane = b % 12, group = b % 24 < 12 ? 5 + lane : 127;
+      recs[512 * b + 4 * group + lane % 4][lane / 4] = bad_values[(b / 12) % 4];
+    }
+    recs[n - 1][2] = std::numeric_limits<float>::infinity();
+    std::string bytes = "ply\nformat " + std::string(format) + " 1.0\nelement vertex " + std::to_string(n) +
+                        "\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\n"
+                        "property float nz\nend_header\n";
+    for (const auto& rec : recs) bytes.append(reinterpret_cast<const char*>(rec.data()), sizeof rec);
+    std::vector<double> xyz;
+    std::vector<float> normals;
+    std::vector<std::uint64_t> kept, dropped;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!(std::isfinite(recs[i][0]) && std::isfinite(recs[i][1]) && std::isfinite(recs[i][2]))) {
+        dropped.push_back(i);
+        continue;
+      }
+      for (int d = 0; d < 3; ++d) xyz.push_back(static_cast<double>(recs[i][static_cast<std::size_t>(d)]));
+      for (int d = 3; d < 6; ++d) normals.push_back(recs[i][static_cast<std::size_t>(d)]);
+      kept.push_back(i);
+    }
+    ASSERT_GT(dropped.size(), 12u);
+    EXPECT_EQ(dropped.back(), n - 1);
+    const ReadResult file = read_bytes("vectorised.ply", bytes);
+    const ReadResult mem = read_point_cloud_from_memory(bytes, "vectorised.ply", PointCloudFormat::ply);
+    for (const ReadResult* r : {&file, &mem}) {
+      EXPECT_EQ(r->non_finite, dropped);
+      EXPECT_EQ(r->source_index, kept);
+      // Bit for bit: -0.0 keeps its sign, NaN normals their payload.
+      ASSERT_EQ(r->cloud.xyz.size(), xyz.size());
+      EXPECT_EQ(std::memcmp(r->cloud.xyz.data(), xyz.data(), xyz.size() * sizeof(double)), 0);
+      ASSERT_EQ(r->cloud.normals.size(), normals.size());
+      EXPECT_EQ(std::memcmp(r->cloud.normals.data(), normals.data(), normals.size() * sizeof(float)), 0);
+    }
+  }
+}
+
 // Regression (fuzz_read_ply): the up-front size check counts list elements at their minimum size,
 // so a fixed-size element after a list element must be checked against the bytes that really
 // remain. Here the face list holds 3 indices (13 bytes, minimum 1) and the 2 vertices that follow

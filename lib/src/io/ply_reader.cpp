@@ -2,7 +2,8 @@
 // The header is parsed into elements/properties; for binary files the minimum size of every element
 // (fixed part + list counts) is checked against the bytes that follow the header before anything is
 // allocated, so a lying header costs nothing. Vertex decoding has tight loops specialised for
-// float/double xyz (+ float normals) at fixed offsets; other layouts go through a per-property switch.
+// float/double xyz (+ float normals) at fixed offsets, with an SSE2 kernel for the common
+// `float x y z nx ny nz` record; other layouts go through a per-property switch.
 // Lists (faces etc.) are walked with bounds checks on every count. Cost O(file size), one thread.
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -15,7 +16,12 @@
 #include <cstring>
 #include <limits>
 #include <optional>
+#include <type_traits>
 #include <unordered_set>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "io_detail.hpp"
 
@@ -352,44 +358,172 @@ struct Offsets {
   std::size_t x, y, z, nx, ny, nz;
 };
 
-/// The tight loop: coordinates of type C at fixed offsets, optional float normals. Points are decoded
-/// into small stack blocks (L1-resident) and appended to vectors reserved up front: this avoids the
-/// zero-fill pass that resize() would cost over the whole output (measured: ~20% of the read time).
+#if defined(__SSE2__)
+/// Records ahead of the one being decoded whose output lines are requested from memory: the output
+/// (44 bytes a point, 44 MB for the benchmark's 1M points) is written with ordinary stores, each line
+/// first read from memory; asking for them ~1000 records (~44 KiB) early lets that traffic overlap
+/// the decoding. Measured on the benchmark's file (shared, loaded machine): no prefetch 19 ms median,
+/// 1024 14 ms; 512 and 2048 within the noise of 1024.
+constexpr std::size_t kOutputPrefetch = 1024;
+
+/// The scanner layout `float x y z nx ny nz` (24-byte records, native byte order), four records per
+/// step: six 16-byte loads are shuffled into the twelve coordinates and the twelve normal
+/// components, the coordinates widened two at a time. The scalar loop costs ~35 instructions a
+/// point, which the memory traffic of the output cannot hide; this costs ~12. Stores everything,
+/// kept or not; returns whether a coordinate of the m records is NaN/Inf (the caller redoes those).
+/// `ahead`: the outputs of the kOutputPrefetch records after these lie inside the vectors' capacity.
+bool decode_xyzn_f32_sse2(const unsigned char* in, std::size_t m, double* xd, float* nd, std::uint64_t* sd,
+                          std::uint64_t first, bool ahead) {
+  const __m128i exp = _mm_set1_epi32(0x7f800000);
+  __m128i bad = _mm_setzero_si128();
+  __m128i idx = _mm_set_epi64x(static_cast<long long>(first + 1), static_cast<long long>(first));
+  const __m128i two = _mm_set1_epi64x(2);
+  std::size_t j = 0;
+  for (; j + 4 <= m; j += 4, in += 96, xd += 12, nd += 12, sd += 4) {
+    if (ahead) {
+      // Integer addresses: the targets lie past size() (reserved, not yet elements); a prefetch
+      // never faults. 96 + 48 + 32 output bytes per step: two lines, one, one (half of it redundant).
+      constexpr std::size_t d = kOutputPrefetch;
+      const auto ax = reinterpret_cast<std::uintptr_t>(xd) + 3 * sizeof(double) * d,
+                 an = reinterpret_cast<std::uintptr_t>(nd) + 3 * sizeof(float) * d,
+                 as = reinterpret_cast<std::uintptr_t>(sd) + sizeof(std::uint64_t) * d;
+      __builtin_prefetch(reinterpret_cast<const void*>(ax), 1);
+      __builtin_prefetch(reinterpret_cast<const void*>(ax + 64), 1);
+      __builtin_prefetch(reinterpret_cast<const void*>(an), 1);
+      __builtin_prefetch(reinterpret_cast<const void*>(as), 1);
+    }
+    const auto* f = reinterpret_cast<const float*>(in);
+    const __m128 v0 = _mm_loadu_ps(f), v1 = _mm_loadu_ps(f + 4), v2 = _mm_loadu_ps(f + 8);    // records 0, 1
+    const __m128 v3 = _mm_loadu_ps(f + 12), v4 = _mm_loadu_ps(f + 16), v5 = _mm_loadu_ps(f + 20);  // records 2, 3
+    // v0 = x0 y0 z0 nx0 | v1 = ny0 nz0 x1 y1 | v2 = z1 nx1 ny1 nz1 (and v3..v5 likewise for 2, 3).
+    const __m128 c0 = _mm_shuffle_ps(v0, _mm_shuffle_ps(v0, v1, _MM_SHUFFLE(2, 2, 2, 2)), _MM_SHUFFLE(2, 0, 1, 0));
+    const __m128 c1 = _mm_shuffle_ps(_mm_shuffle_ps(v1, v2, _MM_SHUFFLE(0, 0, 3, 3)), v3, _MM_SHUFFLE(1, 0, 2, 0));
+    const __m128 c2 = _mm_shuffle_ps(_mm_shuffle_ps(v3, v4, _MM_SHUFFLE(2, 2, 2, 2)),
+                                     _mm_shuffle_ps(v4, v5, _MM_SHUFFLE(0, 0, 3, 3)), _MM_SHUFFLE(2, 0, 2, 0));
+    const __m128 n0 = _mm_shuffle_ps(_mm_shuffle_ps(v0, v1, _MM_SHUFFLE(0, 0, 3, 3)),
+                                     _mm_shuffle_ps(v1, v2, _MM_SHUFFLE(1, 1, 1, 1)), _MM_SHUFFLE(2, 0, 2, 0));
+    const __m128 n1 = _mm_shuffle_ps(v2, _mm_shuffle_ps(v3, v4, _MM_SHUFFLE(0, 0, 3, 3)), _MM_SHUFFLE(2, 0, 3, 2));
+    const __m128 n2 = _mm_shuffle_ps(_mm_shuffle_ps(v4, v5, _MM_SHUFFLE(1, 1, 1, 1)), v5, _MM_SHUFFLE(3, 2, 2, 0));
+    // c0 = x0 y0 z0 x1 | c1 = y1 z1 x2 y2 | c2 = z2 x3 y3 z3; n0..n2 the normals in the same order.
+    for (const __m128 c : {c0, c1, c2}) {
+      const __m128i e = _mm_and_si128(_mm_castps_si128(c), exp);
+      bad = _mm_or_si128(bad, _mm_cmpeq_epi32(e, exp));
+    }
+    _mm_storeu_pd(xd, _mm_cvtps_pd(c0));
+    _mm_storeu_pd(xd + 2, _mm_cvtps_pd(_mm_movehl_ps(c0, c0)));
+    _mm_storeu_pd(xd + 4, _mm_cvtps_pd(c1));
+    _mm_storeu_pd(xd + 6, _mm_cvtps_pd(_mm_movehl_ps(c1, c1)));
+    _mm_storeu_pd(xd + 8, _mm_cvtps_pd(c2));
+    _mm_storeu_pd(xd + 10, _mm_cvtps_pd(_mm_movehl_ps(c2, c2)));
+    _mm_storeu_ps(nd, n0);
+    _mm_storeu_ps(nd + 4, n1);
+    _mm_storeu_ps(nd + 8, n2);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(sd), idx);
+    idx = _mm_add_epi64(idx, two);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(sd + 2), idx);
+    idx = _mm_add_epi64(idx, two);
+  }
+  bool any_bad = _mm_movemask_epi8(bad) != 0;
+  for (; j < m; ++j, in += 24, xd += 3, nd += 3, ++sd) {
+    std::uint32_t u[6];
+    std::memcpy(u, in, sizeof u);
+    for (int d = 0; d < 3; ++d) {
+      any_bad |= (u[d] & 0x7f800000u) == 0x7f800000u;
+      xd[d] = static_cast<double>(std::bit_cast<float>(u[d]));
+    }
+    std::memcpy(nd, u + 3, 3 * sizeof(float));
+    *sd = first + j;
+  }
+  return any_bad;
+}
+#endif
+
+/// The tight loop: coordinates of type C at fixed offsets, optional float normals. The outputs grow
+/// by one block of B points at a time and the block is decoded in place: resize() zero-fills only
+/// those few KiB (L1-resident, overwritten at once), never the whole output, and no staging copy is
+/// needed. The block is first decoded without a branch, stores unconditional and a non-finite test
+/// OR-ed over the block; only a block holding a NaN/Inf coordinate (rare) is decoded again, this
+/// time compacting the kept points and listing the dropped ones.
 template <typename C, bool Normals, bool Swap>
 void decode_fixed(const unsigned char* base, std::size_t n, std::size_t stride, const Offsets& o, ReadResult& r,
                   std::uint64_t first_index) {
+  using U = std::conditional_t<sizeof(C) == 4, std::uint32_t, std::uint64_t>;
+  // All exponent bits set: Inf or NaN, whatever the sign and payload (float -> double keeps it).
+  constexpr U kExp = static_cast<U>(sizeof(C) == 4 ? 0x7f800000u : 0x7ff0000000000000u);
   constexpr std::size_t B = 512;
-  double xb[3 * B];
-  float nb[3 * B];
-  std::uint64_t sb[B];
+  // Locals, not o.x...: a store through sd (uint64_t) may alias a size_t, so the offsets would be
+  // reloaded for every point.
+  const std::size_t ox = o.x, oy = o.y, oz = o.z, onx = o.nx, ony = o.ny, onz = o.nz;
+#if defined(__SSE2__)
+  constexpr bool kCanSimd = std::is_same_v<C, float> && Normals && !Swap;
+  const bool simd = kCanSimd && stride == 24 && ox == 0 && oy == 4 && oz == 8 && onx == 12 && ony == 16 && onz == 20;
+#endif
+  std::vector<double>& xyz = r.cloud.xyz;
+  std::vector<float>& nrm = r.cloud.normals;
+  std::vector<std::uint64_t>& src = r.source_index;
   for (std::size_t start = 0; start < n; start += B) {
     const std::size_t m = n - start < B ? n - start : B;
+    const std::size_t k0 = src.size();
+    xyz.resize(3 * (k0 + m));
+    if constexpr (Normals) nrm.resize(3 * (k0 + m));
+    src.resize(k0 + m);
+    double* xd = xyz.data() + 3 * k0;
+    float* nd = Normals ? nrm.data() + 3 * k0 : nullptr;
+    std::uint64_t* sd = src.data() + k0;
+    const unsigned char* blk = base + start * stride;
+    const std::uint64_t first = first_index + start;
+    bool any_bad = false;
+#if defined(__SSE2__)
+    if (simd) {
+      const std::size_t reach = k0 + m + kOutputPrefetch;
+      const bool ahead = reach <= src.capacity() && 3 * reach <= xyz.capacity() && 3 * reach <= nrm.capacity();
+      any_bad = decode_xyzn_f32_sse2(blk, m, xd, nd, sd, first, ahead);
+    } else
+#endif
+    {
+      U bad = 0;
+      for (std::size_t j = 0; j < m; ++j) {
+        const unsigned char* p = blk + j * stride;
+        const U ux = load<U>(p + ox, Swap), uy = load<U>(p + oy, Swap), uz = load<U>(p + oz, Swap);
+        bad |= static_cast<U>((ux & kExp) == kExp) | static_cast<U>((uy & kExp) == kExp) |
+               static_cast<U>((uz & kExp) == kExp);
+        xd[3 * j] = static_cast<double>(std::bit_cast<C>(ux));
+        xd[3 * j + 1] = static_cast<double>(std::bit_cast<C>(uy));
+        xd[3 * j + 2] = static_cast<double>(std::bit_cast<C>(uz));
+        if constexpr (Normals) {
+          nd[3 * j] = load<float>(p + onx, Swap);
+          nd[3 * j + 1] = load<float>(p + ony, Swap);
+          nd[3 * j + 2] = load<float>(p + onz, Swap);
+        }
+        sd[j] = first + j;
+      }
+      any_bad = bad != 0;
+    }
+    if (!any_bad) [[likely]] continue;
     std::size_t k = 0;
     for (std::size_t j = 0; j < m; ++j) {
-      const std::size_t i = start + j;
-      const unsigned char* p = base + i * stride;
-      const std::uint64_t element = first_index + i;
-      const double x = static_cast<double>(load<C>(p + o.x, Swap));
-      const double y = static_cast<double>(load<C>(p + o.y, Swap));
-      const double z = static_cast<double>(load<C>(p + o.z, Swap));
-      if (!(std::isfinite(x) && std::isfinite(y) && std::isfinite(z))) [[unlikely]] {
-        r.non_finite.push_back(element);
+      const unsigned char* p = blk + j * stride;
+      const double x = static_cast<double>(load<C>(p + ox, Swap));
+      const double y = static_cast<double>(load<C>(p + oy, Swap));
+      const double z = static_cast<double>(load<C>(p + oz, Swap));
+      if (!(std::isfinite(x) && std::isfinite(y) && std::isfinite(z))) {
+        r.non_finite.push_back(first + j);
         continue;
       }
-      xb[3 * k] = x;
-      xb[3 * k + 1] = y;
-      xb[3 * k + 2] = z;
+      xd[3 * k] = x;
+      xd[3 * k + 1] = y;
+      xd[3 * k + 2] = z;
       if constexpr (Normals) {
-        nb[3 * k] = load<float>(p + o.nx, Swap);
-        nb[3 * k + 1] = load<float>(p + o.ny, Swap);
-        nb[3 * k + 2] = load<float>(p + o.nz, Swap);
+        nd[3 * k] = load<float>(p + onx, Swap);
+        nd[3 * k + 1] = load<float>(p + ony, Swap);
+        nd[3 * k + 2] = load<float>(p + onz, Swap);
       }
-      sb[k] = element;
+      sd[k] = first + j;
       ++k;
     }
-    r.cloud.xyz.insert(r.cloud.xyz.end(), xb, xb + 3 * k);
-    if constexpr (Normals) r.cloud.normals.insert(r.cloud.normals.end(), nb, nb + 3 * k);
-    r.source_index.insert(r.source_index.end(), sb, sb + k);
+    xyz.resize(3 * (k0 + k));
+    if constexpr (Normals) nrm.resize(3 * (k0 + k));
+    src.resize(k0 + k);
   }
 }
 
