@@ -375,14 +375,19 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
   std::atomic<std::size_t> buffered{0};
   std::atomic<bool> over{false};
   {
-    tbb::enumerable_thread_specific<PairChunks> buffers;
-    tbb::enumerable_thread_specific<std::vector<index_t>> counts(std::vector<index_t>(leaves + 1, 0));
+    // One thread-local lookup per pair for both (a lookup is a hash probe: ~3% of the cube's kNN
+    // instructions when there were two).
+    struct PassLocal {
+      std::vector<index_t> counts;
+      PairChunks pc;
+    };
+    tbb::enumerable_thread_specific<PassLocal> locals([&] { return PassLocal{std::vector<index_t>(leaves + 1, 0), {}}; });
     find_pairs(tree, c2, parallel_cutoff, [&](index_t la, index_t lb) {
-      std::vector<index_t>& cnt = counts.local();
-      ++cnt[la + 1];
-      ++cnt[lb + 1];
+      PassLocal& local = locals.local();
+      ++local.counts[la + 1];
+      ++local.counts[lb + 1];
       if (over.load(std::memory_order_relaxed)) return;
-      PairChunks& pc = buffers.local();
+      PairChunks& pc = local.pc;
       if (pc.fill >= chunk) {
         if (const std::size_t c = next_borrowed.fetch_add(1, std::memory_order_relaxed); c < borrowed_chunks) {
           pc.chunks.push_back(reinterpret_cast<std::byte*>(borrowed.data() + c * chunk));
@@ -399,15 +404,17 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
       const std::uint64_t pair = (static_cast<std::uint64_t>(la) << 32) | lb;
       std::memcpy(pc.chunks.back() + sizeof pair * pc.fill++, &pair, sizeof pair);
     });
-    for (const std::vector<index_t>& cnt : counts)
-      for (std::size_t a = 1; a <= leaves; ++a) np.offsets[a] += cnt[a];
-    counts.clear();
+    for (PassLocal& local : locals) {
+      for (std::size_t a = 1; a <= leaves; ++a) np.offsets[a] += local.counts[a];
+      std::vector<index_t>().swap(local.counts);
+      if (over.load()) local.pc = PairChunks{};  // before the rows are allocated
+    }
     for (std::size_t a = 0; a < leaves; ++a) np.offsets[a + 1] += np.offsets[a];
-    if (over.load()) buffers.clear();  // before the rows are allocated
     np.partners.resize(np.offsets[leaves]);
     if (!over.load()) {
       std::vector<index_t> cursor(np.offsets.begin(), np.offsets.end() - 1);
-      for (const PairChunks& pc : buffers)
+      for (const PassLocal& local : locals) {
+        const PairChunks& pc = local.pc;
         for (std::size_t c = 0; c < pc.chunks.size(); ++c) {
           const std::size_t m = c + 1 == pc.chunks.size() ? pc.fill : chunk;
           for (std::size_t i = 0; i < m; ++i) {
@@ -418,6 +425,7 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
             np.partners[cursor[lb]++] = la;
           }
         }
+      }
     }
   }
   if (over.load()) {
