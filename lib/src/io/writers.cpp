@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <vector>
 
 #include "io_detail.hpp"
 
@@ -169,14 +170,20 @@ void write_point_cloud_ply(const std::string& path, const PointCloud& cloud, Ply
   write_file_atomically(path, [&](AtomicFileWriter& out) {
     out.write(header);
     if (encoding == PlyEncoding::binary_little_endian) {
-      std::vector<unsigned char> buf(record);
-      for (std::size_t i = 0; i < n; ++i) {
+      // Records are encoded a block at a time and handed to the writer in one call: one call per
+      // 36-byte record (an out-of-line buffered copy) took most of the write's CPU time.
+      constexpr std::size_t kBlock = 1024;
+      std::vector<unsigned char> buf(record * kBlock);
+      for (std::size_t start = 0; start < n; start += kBlock) {
+        const std::size_t end = std::min(n, start + kBlock);
         unsigned char* p = buf.data();
-        for (int d = 0; d < 3; ++d) put(p, cloud.xyz[3 * i + d]);
-        if (normals)
-          for (int d = 0; d < 3; ++d) put(p, cloud.normals[3 * i + d]);
-        for (const VertexProperty& pr : cloud.properties) put_property(p, pr.type, pr.values[i]);
-        out.write(buf.data(), record);
+        for (std::size_t i = start; i < end; ++i) {
+          for (int d = 0; d < 3; ++d) put(p, cloud.xyz[3 * i + d]);
+          if (normals)
+            for (int d = 0; d < 3; ++d) put(p, cloud.normals[3 * i + d]);
+          for (const VertexProperty& pr : cloud.properties) put_property(p, pr.type, pr.values[i]);
+        }
+        out.write(buf.data(), static_cast<std::size_t>(p - buf.data()));
       }
       return;
     }
@@ -207,17 +214,22 @@ void write_mesh(const std::string& path, const TriangleMesh& mesh) {
                                " vertex_indices\nend_header\n";
     write_file_atomically(path, [&](AtomicFileWriter& out) {
       out.write(header);
-      unsigned char buf[24];
-      for (std::size_t i = 0; i < nv; ++i) {
-        unsigned char* p = buf;
-        for (int d = 0; d < 3; ++d) put(p, mesh.vertices[3 * i + d]);
-        out.write(buf, 24);
+      // A block of records per writer call, as in write_point_cloud_ply.
+      constexpr std::size_t kBlock = 1024;
+      std::vector<unsigned char> buf(24 * kBlock);
+      for (std::size_t start = 0; start < nv; start += kBlock) {
+        unsigned char* p = buf.data();
+        for (std::size_t i = start; i < std::min(nv, start + kBlock); ++i)
+          for (int d = 0; d < 3; ++d) put(p, mesh.vertices[3 * i + d]);
+        out.write(buf.data(), static_cast<std::size_t>(p - buf.data()));
       }
-      for (std::size_t t = 0; t < nt; ++t) {
-        unsigned char* p = buf;
-        put(p, std::uint8_t{3});
-        for (int d = 0; d < 3; ++d) put(p, mesh.triangles[3 * t + d]);
-        out.write(buf, 13);
+      for (std::size_t start = 0; start < nt; start += kBlock) {
+        unsigned char* p = buf.data();
+        for (std::size_t t = start; t < std::min(nt, start + kBlock); ++t) {
+          put(p, std::uint8_t{3});
+          for (int d = 0; d < 3; ++d) put(p, mesh.triangles[3 * t + d]);
+        }
+        out.write(buf.data(), static_cast<std::size_t>(p - buf.data()));
       }
     });
     return;
