@@ -116,6 +116,32 @@ TEST(RestrictedVoronoiCell, HexagonalLattice) {
   }
 }
 
+// A ring of N neighbours at distance 2 (bisectors at distance 1) gives the regular N-gon, whose
+// vertices lie at 1 / cos(pi / N). Cells of up to 64 vertices are clipped by the bit-mask path and
+// larger ones by the general path, so N = 60 .. 96 crosses from one to the other while the polygon
+// grows; in ring order and in a scattered order (a stride coprime to N), which cuts runs that wrap
+// around the vertex array.
+TEST(RestrictedVoronoiCell, RegularPolygonsAcrossTheMaskedAndGeneralClip) {
+  constexpr double kPi = 3.14159265358979323846;
+  for (const int n : {60, 64, 65, 80, 96}) {
+    for (const int stride : {1, 7}) {
+      std::vector<HalfPlane> h;
+      for (int j = 0; j < n; ++j) {
+        const double t = 2 * kPi * ((j * stride) % n) / n;
+        h.push_back({2 * std::cos(t), 2 * std::sin(t), 2.0});
+      }
+      RestrictedVoronoiCell c;
+      c.reset(8.0);
+      const lfsrecon::CellClipStats st = lfsrecon::clip_by_neighbours(c, h, false);
+      EXPECT_FALSE(st.invalid) << n << " stride " << stride;
+      expect_valid(c);
+      EXPECT_EQ(c.size(), n) << "stride " << stride;
+      EXPECT_FALSE(c.touches_box());
+      EXPECT_NEAR(std::sqrt(c.max_radius2()), 1.0 / std::cos(kPi / n), 1e-13) << n << " stride " << stride;
+    }
+  }
+}
+
 TEST(RestrictedVoronoiCell, ThreeDimensionalOffsetsEnlargeTheCell) {
   // Lifting the neighbours out of the plane moves each bisector outwards: the cell is
   // Vor(s) ∩ plane, so at height z the distance of the line becomes (h^2 + z^2) / (2h).

@@ -71,6 +71,10 @@
 #include <limits>
 #include <string>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
@@ -121,7 +125,10 @@ struct Params {
   double layer_sep;
   double layer_max_slope2;
   double layer_div_slope2;
-  int sector_reach[kSectors];  // largest d with extent(sectors i..i+d) < threshold (fast test)
+  // Fast test: reach_i = largest d with extent(sectors i..i+d) < threshold; reach_class[r] = the
+  // sectors with reach r < kSectors (reach kSectors never fails), max_reach the largest such r.
+  std::uint64_t reach_class[kSectors];
+  int max_reach;
 };
 
 // Polar angle in degrees of pseudo-angle pa (continuous, pa in [0, 8)): the diamond map sends
@@ -132,9 +139,19 @@ double pseudo_to_degrees(double pa) {
 }
 
 // Pseudo-angle in [0, 4): monotone in the polar angle, no trigonometry (sorting only).
+// Branch-free where SSE2 is available: the sign of y is a coin flip over a sample's neighbours, and
+// the branch GCC 12 makes of the select (and of an arithmetic +-1 spelling of it) was mispredicted
+// about once per two neighbours. Same bits: 1 + (-r) == 1 - r exactly, and a NaN y takes the
+// 3 + r side as in the select.
 inline double pseudo_angle(double x, double y) noexcept {
   const double r = x / (std::fabs(x) + std::fabs(y));
+#if defined(__SSE2__)
+  const __m128d ge = _mm_cmpge_sd(_mm_set_sd(y), _mm_setzero_pd());
+  const __m128d off = _mm_or_pd(_mm_and_pd(ge, _mm_set_sd(1.0)), _mm_andnot_pd(ge, _mm_set_sd(3.0)));
+  return _mm_cvtsd_f64(_mm_add_sd(off, _mm_xor_pd(_mm_set_sd(r), _mm_and_pd(ge, _mm_set_sd(-0.0)))));
+#else
   return y >= 0 ? 1.0 - r : 3.0 + r;
+#endif
 }
 
 struct PointResult {
@@ -247,15 +264,16 @@ class PointWorker {
     }
     Eigen::Matrix3d cov;
     cov << xx, xy, xz, xy, yy, yz, xz, yz, zz;
-    solver_.computeDirect(cov);
-    Eigen::Vector3d ev = solver_.eigenvalues();
+    Eigen::Vector3d ev, n0;
+    direct_normal(cov, ev, n0);
     if (!(ev(1) - ev(0) >= 1e-3 * ev(2))) {
       solver_.compute(cov);
       ev = solver_.eigenvalues();
+      n0 = solver_.eigenvectors().col(0);
       r.bits |= kPcaFallback;
     }
     if (!(ev(2) > 0) || !(ev(1) > 1e-12 * ev(2))) return r;  // collinear neighbourhood
-    Eigen::Vector3d n = solver_.eigenvectors().col(0).normalized();
+    Eigen::Vector3d n = n0.normalized();
     int big = 0;
     for (int d = 1; d < 3; ++d)
       if (std::fabs(n(d)) > std::fabs(n(big))) big = d;
@@ -500,6 +518,41 @@ class PointWorker {
     return std::fabs(co[0] - cs[0]);
   }
 
+  // Eigen's SelfAdjointEigenSolver::computeDirect restricted to what run() reads: the eigenvalues
+  // and the eigenvector of the smallest one, by the same steps on the same types (Eigen 3.3/3.4's
+  // direct_selfadjoint_eigenvalues<.., 3, false>), so the bits are those of computeDirect. Why:
+  // computeDirect also builds the other two eigenvectors (a second kernel extraction, a cross
+  // product, two normalisations), about a third of its cost, which the normal never uses.
+  // When the smallest eigenvalue is the most distinct one, or whenever the two smallest are not
+  // numerically equal, computeDirect takes col(0) as the kernel of (scaled cov - ev0 I); in the
+  // remaining case (its test for ev0 == ev1, where the fallback or the collinear exit decides
+  // anyway) this defers to computeDirect itself.
+  void direct_normal(const Eigen::Matrix3d& mat, Eigen::Vector3d& eivals, Eigen::Vector3d& col0) noexcept {
+    using Direct = Eigen::internal::direct_selfadjoint_eigenvalues<Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>, 3, false>;
+    const double shift = mat.trace() / 3.0;
+    Eigen::Matrix3d scaled = mat.template selfadjointView<Eigen::Lower>();
+    scaled.diagonal().array() -= shift;
+    const double scale = scaled.cwiseAbs().maxCoeff();
+    if (scale > 0) scaled /= scale;
+    Direct::computeRoots(scaled, eivals);
+    if ((eivals(2) - eivals(0)) <= Eigen::NumTraits<double>::epsilon()) {
+      col0 = Eigen::Vector3d::UnitX();  // computeDirect's identity eigenvectors
+    } else if (const double d1 = eivals(1) - eivals(0);
+               eivals(2) - eivals(1) > d1 && d1 <= 2 * Eigen::NumTraits<double>::epsilon() * d1) {
+      solver_.computeDirect(mat);
+      eivals = solver_.eigenvalues();
+      col0 = solver_.eigenvectors().col(0);
+      return;
+    } else {
+      Eigen::Matrix3d tmp = scaled;
+      tmp.diagonal().array() -= eivals(0);
+      Eigen::Vector3d representative;
+      Direct::extract_kernel(tmp, col0, representative);
+    }
+    eivals *= scale;
+    eivals.array() += shift;
+  }
+
   // Fast sufficient test for Lemma 5 without sorting: mark the pseudo-angle sectors hit by the test
   // directions; if from every hit sector the next hit sector lies within reach (the angular extent
   // from the start of the one to the end of the other is below the threshold), no gap between
@@ -510,14 +563,19 @@ class PointWorker {
       const int b = std::min(kSectors - 1, static_cast<int>(angle_[order_[a]] * (kSectors / 4)));
       mask |= std::uint64_t{1} << b;
     }
+    // Hit sector i fails iff sectors i+1 .. i+reach_i (cyclic) are all empty. For every sector at
+    // once: after step s, bit i of `run` says sectors i+1 .. i+s are empty, and the sectors of reach
+    // s are checked then. A fixed number of steps (the largest reach) instead of a loop over the
+    // hit sectors whose exit was mispredicted once per sample.
     const std::uint64_t all = (std::uint64_t{1} << kSectors) - 1;
-    for (std::uint64_t rest = mask; rest != 0; rest &= rest - 1) {
-      const int i = __builtin_ctzll(rest);
-      const std::uint64_t rot = ((mask >> (i + 1)) | (mask << (kSectors - i - 1))) & all;
-      const int d = rot == 0 ? kSectors : __builtin_ctzll(rot) + 1;
-      if (d > p_.sector_reach[i]) return false;
+    const std::uint64_t empty = ~mask & all;
+    std::uint64_t run = all;
+    std::uint64_t fail = p_.reach_class[0];
+    for (int s = 1; s <= p_.max_reach; ++s) {
+      run &= ((empty >> s) | (empty << (kSectors - s))) & all;
+      fail |= run & p_.reach_class[s];
     }
-    return true;
+    return (fail & mask) == 0;
   }
 
   // Does the angle from direction g to the next direction h (CCW) exceed the threshold? Sets
@@ -721,13 +779,17 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
   p.layer_sep = options.layer_separation;
   p.layer_max_slope2 = std::pow(std::tan(options.layer_max_angle_degrees * kPi / 180.0), 2);
   p.layer_div_slope2 = std::pow(std::tan(options.layer_diverging_degrees * kPi / 180.0), 2);
+  p.max_reach = 0;
   for (int i = 0; i < kSectors; ++i) {
     // Extent of sectors i..i+d = angle(end of i+d) - angle(start of i); 1e-6° covers the rounding
     // of the pseudo-angle at sector borders.
     const double start = pseudo_to_degrees(4.0 * i / kSectors);
     int d = 0;
     while (d < kSectors && pseudo_to_degrees(4.0 * (i + d + 2) / kSectors) - start < options.max_gap_degrees - 1e-6) ++d;
-    p.sector_reach[i] = d;
+    if (d < kSectors) {
+      p.reach_class[d] |= std::uint64_t{1} << i;
+      p.max_reach = std::max(p.max_reach, d);
+    }
   }
 
   LfsResult res;

@@ -26,6 +26,10 @@
 #include <limits>
 #include <span>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "lfsrecon/lfs/predicates.hpp"
 
 namespace lfsrecon {
@@ -62,11 +66,32 @@ class RestrictedVoronoiCell {
     size_ = 4;
     Soa& c = buf_[0];
     for (int t = 0; t < 4; ++t) c.line[t] = static_cast<std::uint16_t>(t);
-    double up = 0;
-    for (int t = 0; t < 4; ++t) {
-      make_vertex(c.line[t], c.line[(t + 1) % 4], c, t);
-      up = c.ru[t] > up ? c.ru[t] : up;
+    // make_vertex of the corners (lines t, t+1) evaluates to D = 1, N = (+-h, +-h), P = (1, h, h):
+    // every product is +-1, +-h or +-0, each difference has one zero operand, so the four corners
+    // differ only in the signs of N and share one ru. Building corner 0 and copying saves three
+    // square roots and divisions per sample; the values are those make_vertex gives.
+    // (h = 0 or non-finite breaks the precondition and the zero signs: plain construction there.)
+    if (!(half_size > 0 && half_size <= std::numeric_limits<double>::max())) {
+      double up = 0;
+      for (int t = 0; t < 4; ++t) {
+        make_vertex(c.line[t], c.line[(t + 1) % 4], c, t);
+        up = c.ru[t] > up ? c.ru[t] : up;
+      }
+      radius2_upper_ = up * up * (1.0 + 1e-14);
+      return;
     }
+    make_vertex(0, 1, c, 0);
+    constexpr double sx[4] = {1, -1, -1, 1}, sy[4] = {1, 1, -1, -1};
+    for (int t = 1; t < 4; ++t) {
+      c.nx[t] = sx[t] * c.nx[0];
+      c.ny[t] = sy[t] * c.ny[0];
+      c.d[t] = c.d[0];
+      c.pnx[t] = c.pnx[0];
+      c.pny[t] = c.pny[0];
+      c.pd[t] = c.pd[0];
+      c.ru[t] = c.ru[0];
+    }
+    const double up = c.ru[0] > 0 ? c.ru[0] : 0;
     radius2_upper_ = up * up * (1.0 + 1e-14);
   }
 
@@ -79,84 +104,7 @@ class RestrictedVoronoiCell {
     // Fast rejection: the line lies farther from s than every vertex (certified bound).
     const double a2 = h.ax * h.ax + h.ay * h.ay;
     if (h.b * h.b > radius2_upper_ * a2 * (1.0 + 1e-12)) return ClipOutcome::unchanged;
-
-    // Signs of a_k . v - b_k, negated: +1 inside, 0 on, -1 outside. Uses the cached N, D:
-    // det3(i,j,k) = b_k D - (a_kx N_x + a_ky N_y), with D = D(i,j) > 0 for consecutive CCW edges.
-    // Filter: N and D carry errors <= (2u+u^2) P; three products and two sums add <= 3u (1+3u) of
-    // the same permanent, so 6u * fl(PERM) bounds the error as in detail::det3_value. A branch-free
-    // pass over the arrays (vectorisable), then the exact predicate for the rare undecided vertex.
-    const Soa& c = buf_[cur_];
-    const int n = size_;
-    const double kb = h.b, kx = h.ax, ky = h.ay;
-    const double akb = std::fabs(kb), akx = std::fabs(kx), aky = std::fabs(ky);
-    int sgn[kMaxCellPlanes + 1];
-    int out = 0, undecided = 0;
-    for (int t = 0; t < n; ++t) {
-      const double det = kb * c.d[t] - (kx * c.nx[t] + ky * c.ny[t]);
-      const double bound = 6.0 * detail::kEps * (akb * c.pd[t] + akx * c.pnx[t] + aky * c.pny[t]);
-      const int in = det > bound, ou = -det > bound;
-      sgn[t] = in - ou;
-      out += ou;
-      undecided += 1 - in - ou;
-    }
-    if (undecided != 0) {
-      for (int t = 0; t < n; ++t)
-        if (sgn[t] == 0) {
-          const int i = c.line[t], j = c.line[t + 1 == n ? 0 : t + 1];
-          sgn[t] = detail::det3_sign_exact(planes_[i], planes_[j], h);
-          out += sgn[t] < 0;
-        }
-    }
-    if (out == 0) return ClipOutcome::unchanged;  // no vertex strictly outside: at most touching
-    sgn[n] = sgn[0];  // cyclic successor without a modulo
-    const auto next = [n](int t) noexcept { return t + 1 == n ? 0 : t + 1; };
-    // Vertices on the line join the cut (perturbation "new line inwards"): a run of <= 0 signs.
-    int t0 = -1;  // last strictly-inside vertex before the run
-    for (int t = 0; t < n; ++t)
-      if (sgn[t] > 0 && sgn[t + 1] <= 0) {
-        t0 = t;
-        break;
-      }
-    if (t0 < 0) return ClipOutcome::invalid;  // no vertex strictly inside: would leave no area
-    int t1 = next(t0);                         // last vertex of the run
-    while (sgn[t1 + 1] <= 0) t1 = next(t1);
-    // Exact signs of a convex polygon: everything after the run must be strictly inside.
-    for (int t = next(t1); t != t0; t = next(t))
-      if (sgn[t] <= 0) return ClipOutcome::invalid;
-
-    // New cycle: line[t1+1] ... line[t0+1] (kept vertices t1+1 .. t0), then the new line k.
-    // Written into the other ping-pong buffer.
-    Soa& o = buf_[1 - cur_];
-    int m = 0;
-    double up = 0;
-    for (int e = next(t1);; e = next(e)) {
-      o.line[m] = c.line[e];
-      o.nx[m] = c.nx[e];
-      o.ny[m] = c.ny[e];
-      o.d[m] = c.d[e];
-      o.pnx[m] = c.pnx[e];
-      o.pny[m] = c.pny[e];
-      o.pd[m] = c.pd[e];
-      o.ru[m] = c.ru[e];
-      up = c.ru[e] > up ? c.ru[e] : up;
-      ++m;
-      if (e == t0) break;
-    }
-    const std::uint16_t cut_a = c.line[next(t0)];
-    const std::uint16_t cut_b = c.line[next(t1)];
-    o.line[m] = cut_a;
-    make_vertex(cut_a, static_cast<std::uint16_t>(k), o, m);
-    up = o.ru[m] > up ? o.ru[m] : up;
-    ++m;
-    o.line[m] = static_cast<std::uint16_t>(k);
-    make_vertex(static_cast<std::uint16_t>(k), cut_b, o, m);
-    up = o.ru[m] > up ? o.ru[m] : up;
-    ++m;
-    cur_ = 1 - cur_;
-    size_ = m;
-    ++plane_count_;
-    radius2_upper_ = up * up * (1.0 + 1e-14);
-    return ClipOutcome::clipped;
+    return size_ <= 64 ? clip_masked(h, k) : clip_general(h, k);
   }
 
   [[nodiscard]] int size() const noexcept { return size_; }
@@ -199,6 +147,153 @@ class RestrictedVoronoiCell {
     double ru[kMaxCellPlanes];  // certified upper bound on the exact |v|
     std::uint16_t line[kMaxCellPlanes];
   };
+
+  // Signs of a_k . v - b_k, negated (inside / outside), use the cached N, D:
+  // det3(i,j,k) = b_k D - (a_kx N_x + a_ky N_y), with D = D(i,j) > 0 for consecutive CCW edges.
+  // Filter: N and D carry errors <= (2u+u^2) P; three products and two sums add <= 3u (1+3u) of
+  // the same permanent, so 6u * fl(PERM) bounds the error as in detail::det3_value; the exact
+  // predicate decides the rare vertex the filter leaves open.
+
+  // Polygons of <= 64 vertices (all but adversarial inputs): the signs as two bit masks, filled two
+  // vertices per SSE2 step, and the cut run found by bit operations instead of scans whose
+  // data-dependent exits were mispredicted about three times per clip. Same decisions as
+  // clip_general: the same filter values, the same exact fallback, the same run and validity test.
+  ClipOutcome clip_masked(const detail::HalfPlane& h, int k) noexcept {
+    const Soa& c = buf_[cur_];
+    const int n = size_;
+    const double kb = h.b, kx = h.ax, ky = h.ay;
+    const double akb = std::fabs(kb), akx = std::fabs(kx), aky = std::fabs(ky);
+    const std::uint64_t full = n == 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << n) - 1;
+    std::uint64_t in = 0, ou = 0;  // bit t: vertex t strictly inside / strictly outside
+#if defined(__SSE2__)
+    // Reads up to index n (< kMaxCellPlanes): a stale slot only sets bits that `full` clears.
+    const __m128d vb = _mm_set1_pd(kb), vx = _mm_set1_pd(kx), vy = _mm_set1_pd(ky);
+    const __m128d ab = _mm_set1_pd(akb), ax = _mm_set1_pd(akx), ay = _mm_set1_pd(aky);
+    const __m128d six_u = _mm_set1_pd(6.0 * detail::kEps);
+    for (int t = 0; t < n; t += 2) {
+      const __m128d det = _mm_sub_pd(_mm_mul_pd(vb, _mm_loadu_pd(c.d + t)),
+                                     _mm_add_pd(_mm_mul_pd(vx, _mm_loadu_pd(c.nx + t)),
+                                                _mm_mul_pd(vy, _mm_loadu_pd(c.ny + t))));
+      const __m128d perm = _mm_add_pd(_mm_add_pd(_mm_mul_pd(ab, _mm_loadu_pd(c.pd + t)),
+                                                 _mm_mul_pd(ax, _mm_loadu_pd(c.pnx + t))),
+                                      _mm_mul_pd(ay, _mm_loadu_pd(c.pny + t)));
+      const __m128d bound = _mm_mul_pd(six_u, perm);
+      in |= static_cast<std::uint64_t>(_mm_movemask_pd(_mm_cmpgt_pd(det, bound))) << t;
+      ou |= static_cast<std::uint64_t>(_mm_movemask_pd(_mm_cmplt_pd(det, _mm_xor_pd(bound, _mm_set1_pd(-0.0)))))
+            << t;
+    }
+    in &= full;
+    ou &= full;
+#else
+    for (int t = 0; t < n; ++t) {
+      const double det = kb * c.d[t] - (kx * c.nx[t] + ky * c.ny[t]);
+      const double bound = 6.0 * detail::kEps * (akb * c.pd[t] + akx * c.pnx[t] + aky * c.pny[t]);
+      in |= static_cast<std::uint64_t>(det > bound) << t;
+      ou |= static_cast<std::uint64_t>(-det > bound) << t;
+    }
+#endif
+    for (std::uint64_t open = full & ~(in | ou); open != 0; open &= open - 1) {
+      const int t = __builtin_ctzll(open);
+      const int i = c.line[t], j = c.line[t + 1 == n ? 0 : t + 1];
+      const int sg = detail::det3_sign_exact(planes_[i], planes_[j], h);
+      in |= static_cast<std::uint64_t>(sg > 0) << t;
+      ou |= static_cast<std::uint64_t>(sg < 0) << t;
+    }
+    if (ou == 0) return ClipOutcome::unchanged;  // no vertex strictly outside: at most touching
+    if (in == 0) return ClipOutcome::invalid;    // no vertex strictly inside: would leave no area
+    // Vertices on the line join the cut (perturbation "new line inwards"): the cut is the run of
+    // vertices not strictly inside, and a convex polygon has exactly one such run.
+    const std::uint64_t cut = full & ~in;
+    const std::uint64_t first = cut & (((in << 1) | (in >> (n - 1))) & full);  // predecessor inside
+    if ((first & (first - 1)) != 0) return ClipOutcome::invalid;
+    const std::uint64_t last = cut & (((in >> 1) | (in << (n - 1))) & full);  // successor inside
+    const int f = __builtin_ctzll(first);
+    return rebuild(f == 0 ? n - 1 : f - 1, __builtin_ctzll(last), k);
+  }
+
+  // Any polygon size: the sign array and cyclic scans.
+  ClipOutcome clip_general(const detail::HalfPlane& h, int k) noexcept {
+    const Soa& c = buf_[cur_];
+    const int n = size_;
+    const double kb = h.b, kx = h.ax, ky = h.ay;
+    const double akb = std::fabs(kb), akx = std::fabs(kx), aky = std::fabs(ky);
+    int sgn[kMaxCellPlanes + 1];
+    int out = 0, undecided = 0;
+    for (int t = 0; t < n; ++t) {
+      const double det = kb * c.d[t] - (kx * c.nx[t] + ky * c.ny[t]);
+      const double bound = 6.0 * detail::kEps * (akb * c.pd[t] + akx * c.pnx[t] + aky * c.pny[t]);
+      const int in = det > bound, ou = -det > bound;
+      sgn[t] = in - ou;
+      out += ou;
+      undecided += 1 - in - ou;
+    }
+    if (undecided != 0) {
+      for (int t = 0; t < n; ++t)
+        if (sgn[t] == 0) {
+          const int i = c.line[t], j = c.line[t + 1 == n ? 0 : t + 1];
+          sgn[t] = detail::det3_sign_exact(planes_[i], planes_[j], h);
+          out += sgn[t] < 0;
+        }
+    }
+    if (out == 0) return ClipOutcome::unchanged;
+    sgn[n] = sgn[0];  // cyclic successor without a modulo
+    const auto next = [n](int t) noexcept { return t + 1 == n ? 0 : t + 1; };
+    int t0 = -1;  // last strictly-inside vertex before the run of <= 0 signs
+    for (int t = 0; t < n; ++t)
+      if (sgn[t] > 0 && sgn[t + 1] <= 0) {
+        t0 = t;
+        break;
+      }
+    if (t0 < 0) return ClipOutcome::invalid;
+    int t1 = next(t0);  // last vertex of the run
+    while (sgn[t1 + 1] <= 0) t1 = next(t1);
+    // Exact signs of a convex polygon: everything after the run must be strictly inside.
+    for (int t = next(t1); t != t0; t = next(t))
+      if (sgn[t] <= 0) return ClipOutcome::invalid;
+    return rebuild(t0, t1, k);
+  }
+
+  // Removes vertices t0+1 .. t1 (cyclic) and closes the cycle with line k: the new cycle is
+  // line[t1+1] ... line[t0+1] (kept vertices t1+1 .. t0), then k, written into the other
+  // ping-pong buffer starting at old vertex t1+1 (callers walk the cycle from index 0).
+  ClipOutcome rebuild(int t0, int t1, int k) noexcept {
+    const Soa& c = buf_[cur_];
+    Soa& o = buf_[1 - cur_];
+    const int n = size_;
+    int m = 0;
+    double up = 0;
+    // One loop of known length with a select for the wrap: a single exit branch per clip (the
+    // scan to t0 with a wrap test mispredicted more often).
+    const int a = t1 + 1 == n ? 0 : t1 + 1;
+    const int kept = t0 - a + 1 + (t0 < a ? n : 0);
+    for (int q = 0; q < kept; ++q, ++m) {
+      const int e = a + q < n ? a + q : a + q - n;
+      o.line[m] = c.line[e];
+      o.nx[m] = c.nx[e];
+      o.ny[m] = c.ny[e];
+      o.d[m] = c.d[e];
+      o.pnx[m] = c.pnx[e];
+      o.pny[m] = c.pny[e];
+      o.pd[m] = c.pd[e];
+      o.ru[m] = c.ru[e];
+      up = c.ru[e] > up ? c.ru[e] : up;
+    }
+    const std::uint16_t cut_a = c.line[t0 + 1 == n ? 0 : t0 + 1];
+    const std::uint16_t cut_b = c.line[a];
+    o.line[m] = cut_a;
+    make_vertex(cut_a, static_cast<std::uint16_t>(k), o, m);
+    up = o.ru[m] > up ? o.ru[m] : up;
+    ++m;
+    o.line[m] = static_cast<std::uint16_t>(k);
+    make_vertex(static_cast<std::uint16_t>(k), cut_b, o, m);
+    up = o.ru[m] > up ? o.ru[m] : up;
+    ++m;
+    cur_ = 1 - cur_;
+    size_ = m;
+    ++plane_count_;
+    radius2_upper_ = up * up * (1.0 + 1e-14);
+    return ClipOutcome::clipped;
+  }
 
   void make_vertex(std::uint16_t i, std::uint16_t j, Soa& out, int t) const noexcept {
     const detail::HalfPlane& p = planes_[i];
