@@ -261,6 +261,11 @@ TEST(ReinsertOrder, GivenOrderGivesTheSameMesh) {
     const lfsrecon::ReconstructedMesh a = lfsrecon::reinsert_points(s.view(), c.graph, c.reg.owner, c.reg.hop, c.mesh, o);
     lfsrecon::detail::InsertionOrder order = lfsrecon::detail::insertion_order(s.view(), c.reg.owner, c.reg.hop);
     EXPECT_EQ(order.order.size() + order.unowned.size(), s.size());
+    // The key handed in by reconstruct (its seed-0 priorities) gives the same order.
+    const std::vector<std::uint64_t> key = lfsrecon::coordinate_priorities(s.view(), 0);
+    const lfsrecon::detail::InsertionOrder given = lfsrecon::detail::insertion_order(s.view(), c.reg.owner, c.reg.hop, key);
+    EXPECT_EQ(given.order, order.order);
+    EXPECT_EQ(given.key, order.key);
     const lfsrecon::ReconstructedMesh b =
         lfsrecon::detail::reinsert_points_in_order(s.view(), c.graph, c.reg.owner, c.reg.hop, c.mesh, o, {}, {}, std::move(order));
     EXPECT_GT(a.diagnostics.deferred, 0u);
@@ -283,6 +288,8 @@ TEST(ReinsertOrder, RejectsAnOrderOfOtherPoints) {
   std::vector<index_t> bad_owner(c.reg.owner.begin(), c.reg.owner.end());
   bad_owner[0] = static_cast<index_t>(s.size());
   EXPECT_THROW((void)lfsrecon::detail::insertion_order(s.view(), bad_owner, c.reg.hop), lfsrecon::Error);
+  const std::vector<std::uint64_t> short_key(s.size() - 1, 0);
+  EXPECT_THROW((void)lfsrecon::detail::insertion_order(s.view(), c.reg.owner, c.reg.hop, short_key), lfsrecon::Error);
 }
 
 }  // namespace

@@ -297,7 +297,10 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     site_mesh = SiteMesh{};
     subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });
     voronoi = runner.run(4, [&] { return graph_voronoi(graph.graph, subsample.sites, points, voronoi_options); });
-    side.run([&] { order = detail::insertion_order(points, voronoi.owner, voronoi.hop); });
+    side.run([&] {  // the order's key is the seed-0 priorities: reused when they are those
+      order = detail::insertion_order(points, voronoi.owner, voronoi.hop,
+                                      options.seed == 0 ? std::span<const std::uint64_t>(priorities) : std::span<const std::uint64_t>{});
+    });
     adjacency = runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
     site_mesh = runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
     const SiteFacesDiagnostics& fd = site_mesh.diagnostics;

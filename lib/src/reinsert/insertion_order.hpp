@@ -23,9 +23,12 @@ struct InsertionOrder {
 };
 
 /// The order above. Throws Error(invalid_argument) for an owner >= n or a missing hop distance.
-/// O(n log n) (one parallel sort by key, two counting sorts); deterministic for any thread count.
+/// `key`: coordinate_priorities(points, 0) when the caller holds it already (copied instead of
+/// recomputed; reconstruct with seed 0), else empty. O(n log n) (one parallel sort by key, two
+/// counting sorts); deterministic for any thread count.
 [[nodiscard]] InsertionOrder insertion_order(const PointView& points, std::span<const index_t> owner,
-                                             std::span<const std::uint32_t> hop);
+                                             std::span<const std::uint32_t> hop,
+                                             std::span<const std::uint64_t> key = {});
 
 /// reinsert_points() with its order given (built by insertion_order() on the same points and
 /// regions); `with_vertices` false leaves the result's mesh.vertices empty, for a caller that has

@@ -1360,13 +1360,17 @@ void sort_insertion_order(const PointView& points, std::span<const index_t> owne
 
 namespace detail {
 
-InsertionOrder insertion_order(const PointView& points, std::span<const index_t> owner, std::span<const std::uint32_t> hop) {
+InsertionOrder insertion_order(const PointView& points, std::span<const index_t> owner, std::span<const std::uint32_t> hop,
+                               std::span<const std::uint64_t> key) {
   if (owner.size() != points.size() || hop.size() != points.size())
     throw Error(ErrorCode::invalid_argument, "reinsert_points: owner and hop must have one entry per point (" +
                                                  std::to_string(points.size()) + ")");
   InsertionOrder o;
+  if (!key.empty() && key.size() != points.size())
+    throw Error(ErrorCode::invalid_argument, "reinsert_points: the key must have one entry per point (" +
+                                                 std::to_string(points.size()) + ")");
   collect_owned(owner, hop, o);
-  o.key = coordinate_priorities(points, 0);
+  o.key = key.empty() ? coordinate_priorities(points, 0) : std::vector<std::uint64_t>(key.begin(), key.end());
   sort_insertion_order(points, owner, hop, o);
   return o;
 }
