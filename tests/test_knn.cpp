@@ -516,6 +516,50 @@ TEST(FairSplitTree, NearPairsSameWithAndWithoutBuffers) {
   }
 }
 
+// The kNN kernel stops at the first partner whose rounded box distance exceeds its bound, which
+// is exact only if the rows are sorted by that rounding and the rounding never exceeds the distance.
+TEST(FairSplitTree, NearPairRowsSortedByRoundedDownBoxDistance) {
+  using lfsrecon::detail::floor_to_float;
+  std::mt19937_64 g(131);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int i = 0; i < 100000; ++i) {
+    const double d = std::ldexp(u(g), static_cast<int>(g() % 200) - 100);
+    const float f = floor_to_float(d);
+    ASSERT_LE(static_cast<double>(f), d) << d;
+    ASSERT_GT(static_cast<double>(std::nextafter(f, INFINITY)), d) << d;  // the largest such float
+    ASSERT_LE(floor_to_float(d * 0.75), f) << d;                           // monotone
+  }
+  EXPECT_EQ(floor_to_float(0.0), 0.0f);
+  EXPECT_EQ(floor_to_float(0.25), 0.25f);
+  EXPECT_EQ(floor_to_float(INFINITY), INFINITY);
+  Cloud lattice;  // integer lattice: many leaves at equal box distances, so the id order is exercised
+  for (int x = 0; x < 30; ++x)
+    for (int y = 0; y < 30; ++y)
+      for (int z = 0; z < 30; ++z) lattice.insert(lattice.end(), {double(x), double(y), double(z)});
+  std::size_t ties = 0;
+  for (const Cloud& cloud : {uniform_cube(20000, 132), lattice}) {
+    const PointView v(cloud.data(), cloud.size() / 3);
+    lfsrecon::detail::FairSplitTreeOptions o;
+    o.min_leaf = 17;
+    const auto t = lfsrecon::detail::build_fair_split_tree(v, o);
+    const auto np = lfsrecon::detail::near_leaf_pairs(t, 2.0, 600);
+    ASSERT_GT(np.partners.size(), t.leaves.size());
+    for (std::size_t a = 0; a < t.leaves.size(); ++a) {
+      const auto& na = t.nodes[t.leaves[a]];
+      for (auto e = np.offsets[a] + 1; e < np.offsets[a + 1]; ++e) {
+        const float d0 = floor_to_float(lfsrecon::detail::box_distance2(na, t.nodes[t.leaves[np.partners[e - 1]]]));
+        const float d1 = floor_to_float(lfsrecon::detail::box_distance2(na, t.nodes[t.leaves[np.partners[e]]]));
+        ASSERT_LE(d0, d1) << "leaf " << a << " entry " << e;
+        if (d0 == d1) {
+          ASSERT_LT(np.partners[e - 1], np.partners[e]) << "leaf " << a << " entry " << e;
+          ++ties;
+        }
+      }
+    }
+  }
+  EXPECT_GT(ties, 0u);
+}
+
 // knn_wspd fills its output arrays beside the tree build; knn_from_tree (the query phase alone)
 // allocates them itself: both paths must give the same bytes, and a tree whose leaves are too small
 // for k is refused.

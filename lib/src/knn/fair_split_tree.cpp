@@ -8,11 +8,13 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <cstdint>
 #include <cstring>
 #include <limits>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 #include <tbb/blocked_range.h>
@@ -209,24 +211,31 @@ struct Builder {
   return ex * ex + ey * ey + ez * ez;
 }
 
-// FindPairs over the tree; `emit(la, lb)` receives each near leaf pair once (la < lb).
-template <typename Emit>
+// FindPairs over the tree; `emit(sink, la, lb)` receives each near leaf pair once (la < lb), with
+// the sink `get_sink()` returned on the thread that found it. The sink is fetched once per
+// sequential subtree, not per pair: a thread-local lookup is a hash probe, ~2% of the uniform
+// cube's kNN instructions when it was made per pair. (A sequential subtree runs on one thread from
+// start to end, so its sink stays the right one.)
+template <typename GetSink, typename Emit>
 struct PairFinder {
+  using Sink = std::remove_reference_t<decltype(std::declval<GetSink&>()())>;
   const FstNode* nodes;
   double c2;
   std::size_t cutoff;
+  GetSink get_sink;
   Emit emit;
 
   [[nodiscard]] bool separated(const FstNode& a, const FstNode& b) const noexcept {
     return box_distance2(a, b) > c2 * std::max(diam2(a), diam2(b));
   }
 
-  void find(index_t ia, index_t ib) const {
+  // sink: the calling thread's, or null above the cutoff (parallel part: fetched where needed).
+  void find(index_t ia, index_t ib, Sink* sink) const {
     const FstNode& a = nodes[ia];
     const FstNode& b = nodes[ib];
     if (separated(a, b)) return;
     if (a.is_leaf() && b.is_leaf()) {
-      emit(std::min(a.right, b.right), std::max(a.right, b.right));
+      emit(sink != nullptr ? *sink : get_sink(), std::min(a.right, b.right), std::max(a.right, b.right));
       return;
     }
     const bool split_a = b.is_leaf() || (!a.is_leaf() && diam2(a) >= diam2(b));
@@ -234,31 +243,33 @@ struct PairFinder {
     const index_t other = split_a ? ib : ia;
     const index_t c0 = nodes[s].left, c1 = nodes[s].right;
     if (static_cast<std::size_t>(a.size()) + b.size() >= cutoff) {
-      tbb::parallel_invoke([&] { find(c0, other); }, [&] { find(c1, other); });
+      tbb::parallel_invoke([&] { find(c0, other, nullptr); }, [&] { find(c1, other, nullptr); });
     } else {
-      find(c0, other);
-      find(c1, other);
+      if (sink == nullptr) sink = &get_sink();
+      find(c0, other, sink);
+      find(c1, other, sink);
     }
   }
 
-  void visit(index_t u) const {
+  void visit(index_t u, Sink* sink) const {
     const FstNode& node = nodes[u];
     if (node.is_leaf()) return;
     if (node.size() >= cutoff) {
-      tbb::parallel_invoke([&] { visit(node.left); }, [&] { visit(node.right); },
-                           [&] { find(node.left, node.right); });
+      tbb::parallel_invoke([&] { visit(node.left, nullptr); }, [&] { visit(node.right, nullptr); },
+                           [&] { find(node.left, node.right, nullptr); });
     } else {
-      visit(node.left);
-      visit(node.right);
-      find(node.left, node.right);
+      if (sink == nullptr) sink = &get_sink();
+      visit(node.left, sink);
+      visit(node.right, sink);
+      find(node.left, node.right, sink);
     }
   }
 };
 
-template <typename Emit>
-void find_pairs(const FairSplitTree& tree, double c2, std::size_t cutoff, Emit emit) {
-  const PairFinder<Emit> finder{tree.nodes.data(), c2, std::max<std::size_t>(cutoff, 1), emit};
-  finder.visit(0);
+template <typename GetSink, typename Emit>
+void find_pairs(const FairSplitTree& tree, double c2, std::size_t cutoff, GetSink get_sink, Emit emit) {
+  const PairFinder<GetSink, Emit> finder{tree.nodes.data(), c2, std::max<std::size_t>(cutoff, 1), get_sink, emit};
+  finder.visit(0, nullptr);
 }
 
 // A thread's pair buffer: chunks of one size, so that it holds at most one chunk of slack and never
@@ -375,15 +386,13 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
   std::atomic<std::size_t> buffered{0};
   std::atomic<bool> over{false};
   {
-    // One thread-local lookup per pair for both (a lookup is a hash probe: ~3% of the cube's kNN
-    // instructions when there were two).
+    // The counts and the pair buffer share one thread-local (find_pairs fetches it per subtree).
     struct PassLocal {
       std::vector<index_t> counts;
       PairChunks pc;
     };
     tbb::enumerable_thread_specific<PassLocal> locals([&] { return PassLocal{std::vector<index_t>(leaves + 1, 0), {}}; });
-    find_pairs(tree, c2, parallel_cutoff, [&](index_t la, index_t lb) {
-      PassLocal& local = locals.local();
+    find_pairs(tree, c2, parallel_cutoff, [&]() -> PassLocal& { return locals.local(); }, [&](PassLocal& local, index_t la, index_t lb) {
       ++local.counts[la + 1];
       ++local.counts[lb + 1];
       if (over.load(std::memory_order_relaxed)) return;
@@ -431,24 +440,28 @@ NearPairs near_leaf_pairs(const FairSplitTree& tree, double separation, std::siz
   if (over.load()) {
     // Rows are filled in schedule order here; the sort below makes them deterministic.
     std::vector<index_t> cursor(np.offsets.begin(), np.offsets.end() - 1);
-    find_pairs(tree, c2, parallel_cutoff, [&](index_t la, index_t lb) {
+    int no_sink = 0;  // the fill needs no thread-local state
+    find_pairs(tree, c2, parallel_cutoff, [&]() -> int& { return no_sink; }, [&](int&, index_t la, index_t lb) {
       np.partners[std::atomic_ref<index_t>(cursor[la]).fetch_add(1, std::memory_order_relaxed)] = lb;
       np.partners[std::atomic_ref<index_t>(cursor[lb]).fetch_add(1, std::memory_order_relaxed)] = la;
     });
   }
-  // Rows sorted by (box distance, leaf id): deterministic, and lets the kNN kernel stop at the
-  // first partner whose box is beyond every query's current k-th distance.
+  // Rows sorted by (box distance rounded down to float, leaf id): deterministic, and lets the kNN
+  // kernel stop at the first partner whose box is beyond every query's current k-th distance. One
+  // 64-bit key per entry (uniform cube, 2e5 points: the sort with (double, id) pairs was ~8% of the
+  // kNN's instructions).
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves, 256), [&](const tbb::blocked_range<std::size_t>& r) {
-    std::vector<std::pair<double, index_t>> row;
+    std::vector<std::uint64_t> row;
     for (std::size_t a = r.begin(); a < r.end(); ++a) {
       const FstNode& na = tree.nodes[tree.leaves[a]];
       row.clear();
       for (index_t e = np.offsets[a]; e < np.offsets[a + 1]; ++e) {
         const index_t b = np.partners[e];
-        row.emplace_back(box_distance2(na, tree.nodes[tree.leaves[b]]), b);
+        const float d = floor_to_float(box_distance2(na, tree.nodes[tree.leaves[b]]));
+        row.push_back((std::uint64_t{std::bit_cast<std::uint32_t>(d)} << 32) | b);  // d >= 0: bits order as d
       }
       std::sort(row.begin(), row.end());
-      for (std::size_t e = 0; e < row.size(); ++e) np.partners[np.offsets[a] + e] = row[e].second;
+      for (std::size_t e = 0; e < row.size(); ++e) np.partners[np.offsets[a] + e] = static_cast<index_t>(row[e]);
     }
   });
   return np;

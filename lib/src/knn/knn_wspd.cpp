@@ -291,7 +291,7 @@ LFSRECON_KNN_CLONES void process_leaf(const FairSplitTree& t, const NearPairs& n
   for (std::size_t q = 0; q < m; ++q) bound = std::max(bound, best[q * rs + k - 1].d2);
   for (index_t e = np.offsets[a]; e < np.offsets[a + 1]; ++e) {
     const FstNode& other = t.nodes[t.leaves[np.partners[e]]];
-    if (box_distance2(leaf, other) > bound) break;  // rows are sorted by this bound
+    if (floor_to_float(box_distance2(leaf, other)) > bound) break;  // rows are sorted by this bound
     const std::size_t ob = other.begin;
     // Coincident partner points sorted by index: only the first k can enter any row.
     const std::size_t len = zero_extent(other) ? std::min<std::size_t>(other.size(), k) : other.size();

@@ -25,7 +25,9 @@
 // depend on the thread count. Functions are reentrant; the returned structures are immutable data.
 #pragma once
 #include <algorithm>
+#include <bit>
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <vector>
 
@@ -65,7 +67,8 @@ struct FairSplitTreeOptions {
 FairSplitTree build_fair_split_tree(const PointView& points, const FairSplitTreeOptions& options);
 
 /// Near leaf pairs as CSR over leaf ids: the partners of leaf a are
-/// partners[offsets[a] .. offsets[a+1]), sorted by (box distance to a, leaf id). Symmetric.
+/// partners[offsets[a] .. offsets[a+1]), sorted by (floor_to_float of the box distance to a, leaf id).
+/// Symmetric.
 struct NearPairs {
   std::vector<index_t> offsets;   ///< leaves + 1 entries
   std::vector<index_t> partners;
@@ -79,6 +82,16 @@ struct NearPairs {
     g[d] = std::max(std::max(b.lo[d] - a.hi[d], a.lo[d] - b.hi[d]), 0.0);  // branch-free gap
   }
   return g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+}
+
+/// d >= 0 rounded down to a float. The near pairs' rows are sorted by the box distance so rounded
+/// (its bits, with the leaf id in the low word: one 64-bit integer per entry sorts faster than a
+/// (double, id) pair). Never above d and monotone, so a kernel that stops at the first partner
+/// whose rounded box distance exceeds its bound never cuts a partner within reach. (A rounded-up
+/// f > d >= 0 is positive, so the next float below it is one bit pattern lower.)
+[[nodiscard]] inline float floor_to_float(double d) noexcept {
+  const float f = static_cast<float>(d);
+  return static_cast<double>(f) > d ? std::bit_cast<float>(std::bit_cast<std::uint32_t>(f) - 1u) : f;
 }
 
 /// Throws Error(invalid_argument) when separation < 2 or is not finite (the kNN argument needs s >= 2).
