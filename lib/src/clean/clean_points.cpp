@@ -115,6 +115,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include "lfsrecon/core/error.hpp"
+#include "../core/in_range.hpp"
 #include "../core/working_scale.hpp"
 
 namespace lfsrecon {
@@ -502,12 +503,15 @@ std::vector<OutlierKind> find_outliers(const PointView& points, const KnnResult&
   return kind;
 }
 
-CleanResult clean_points(const PointView& points, const KnnOptions& knn_options, const CleanOptions& options) {
-  if (const int e = detail::working_scale_exponent(points); e != 0) {
+namespace {
+
+CleanResult clean_points_impl(const PointView& points, const KnnOptions& knn_options, const CleanOptions& options,
+                              bool check_scale) {
+  if (const int e = check_scale ? detail::working_scale_exponent(points) : 0; e != 0) {
     // Squared distances would overflow (inf <= inf: every neighbour a duplicate) or underflow
     // (core/working_scale.hpp): the cleaning of an exactly scaled copy, its lengths scaled back.
     const std::vector<double> xyz = detail::scaled_copy(points, e);
-    CleanResult r = clean_points(PointView(xyz.data(), points.size()), knn_options, options);
+    CleanResult r = clean_points_impl(PointView(xyz.data(), points.size()), knn_options, options, false);
     for (double& c : r.xyz) c = std::ldexp(c, e);
     for (double& d : r.knn.dist2) d = std::ldexp(d, 2 * e);
     return r;
@@ -520,7 +524,8 @@ CleanResult clean_points(const PointView& points, const KnnOptions& knn_options,
     KnnOptions o = knn_options;
     o.k = std::min<std::size_t>(o.k, v.size() - 1);
     ++res.diagnostics.knn_passes;
-    return all_knn(v, o);
+    // `points` itself is in range; a strict subset may have another robust extent: checked again.
+    return v.size() == n ? detail::all_knn_in_range(v, o) : all_knn(v, o);
   };
   auto compact = [&](const std::vector<index_t>& idx, std::vector<double>& xyz) {
     xyz.resize(3 * idx.size());
@@ -635,6 +640,17 @@ CleanResult clean_points(const PointView& points, const KnnOptions& knn_options,
   res.xyz = std::move(xyz);
   res.knn = std::move(knn);
   return res;
+}
+
+}  // namespace
+
+CleanResult clean_points(const PointView& points, const KnnOptions& knn_options, const CleanOptions& options) {
+  return clean_points_impl(points, knn_options, options, true);
+}
+
+CleanResult detail::clean_points_in_range(const PointView& points, const KnnOptions& knn_options,
+                                          const CleanOptions& options) {
+  return clean_points_impl(points, knn_options, options, false);
 }
 
 }  // namespace lfsrecon

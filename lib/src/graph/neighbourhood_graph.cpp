@@ -24,6 +24,7 @@
 
 #include "lfsrecon/core/error.hpp"
 #include "../core/memory_layout.hpp"
+#include "../core/in_range.hpp"
 #include "../core/working_scale.hpp"
 
 
@@ -292,8 +293,10 @@ struct BlockOut {
 }  // namespace
 }  // namespace detail
 
-NeighbourhoodGraph neighbourhood_graph(const PointView& points, std::span<const double> phi, const KnnResult* knn,
-                                       const NeighbourhoodGraphOptions& options) {
+namespace {
+
+NeighbourhoodGraph neighbourhood_graph_impl(const PointView& points, std::span<const double> phi, const KnnResult* knn,
+                                            const NeighbourhoodGraphOptions& options, bool check_scale) {
   using namespace detail;
   const std::size_t n = points.size();
   if (phi.size() != n) {
@@ -306,15 +309,15 @@ NeighbourhoodGraph neighbourhood_graph(const PointView& points, std::span<const 
   if (n >= static_cast<std::size_t>(invalid_index)) {
     throw Error(ErrorCode::resource, "neighbourhood_graph: more points than index_t can address");
   }
-  if (const int e = working_scale_exponent(points); e != 0) {
+  if (const int e = check_scale ? working_scale_exponent(points) : 0; e != 0) {
     // Squared radii would overflow (every pair an edge: inf <= inf) or underflow (core/working_scale.hpp):
     // the graph of an exactly scaled copy, φ and the rows' distances scaled with it.
     const std::vector<double> xyz = scaled_copy(points, e);
     std::vector<double> scaled_phi(phi.begin(), phi.end());
     for (double& v : scaled_phi) v = std::ldexp(v, -e);
-    if (knn == nullptr) return neighbourhood_graph(PointView(xyz.data(), n), scaled_phi, nullptr, options);
+    if (knn == nullptr) return neighbourhood_graph_impl(PointView(xyz.data(), n), scaled_phi, nullptr, options, false);
     const KnnResult scaled_knn = rescaled_knn(*knn, xyz);
-    return neighbourhood_graph(PointView(xyz.data(), n), scaled_phi, &scaled_knn, options);
+    return neighbourhood_graph_impl(PointView(xyz.data(), n), scaled_phi, &scaled_knn, options, false);
   }
   if (knn != nullptr && knn->k == 0) knn = nullptr;
   if (knn != nullptr && (knn->size() != n || (!knn->dist2.empty() && knn->dist2.size() != knn->indices.size()))) {
@@ -651,6 +654,18 @@ NeighbourhoodGraph neighbourhood_graph(const PointView& points, std::span<const 
     if (d == 0) ++diag.isolated;
   }
   return result;
+}
+
+}  // namespace
+
+NeighbourhoodGraph neighbourhood_graph(const PointView& points, std::span<const double> phi, const KnnResult* knn,
+                                       const NeighbourhoodGraphOptions& options) {
+  return neighbourhood_graph_impl(points, phi, knn, options, true);
+}
+
+NeighbourhoodGraph detail::neighbourhood_graph_in_range(const PointView& points, std::span<const double> phi,
+                                                        const KnnResult* knn, const NeighbourhoodGraphOptions& options) {
+  return neighbourhood_graph_impl(points, phi, knn, options, false);
 }
 
 }  // namespace lfsrecon

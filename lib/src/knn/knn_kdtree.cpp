@@ -24,6 +24,7 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
+#include "../core/in_range.hpp"
 #include "../core/working_scale.hpp"
 #include "knn_internal.hpp"
 #include "lfsrecon/core/error.hpp"
@@ -170,18 +171,28 @@ KnnResult kdtree_impl(const PointView& points, const KnnKdtreeOptions& options) 
 }  // namespace
 }  // namespace detail
 
-KnnResult knn_kdtree(const PointView& points, const KnnKdtreeOptions& options) {
+namespace {
+
+KnnResult knn_kdtree_impl(const PointView& points, const KnnKdtreeOptions& options, bool check_scale) {
   if (options.leaf_max_size == 0) throw Error(ErrorCode::invalid_argument, "knn_kdtree: leaf_max_size must be >= 1");
   detail::check_knn_input(points, "knn_kdtree");
   if (options.k == 0) return KnnResult{};
-  if (const int e = detail::working_scale_exponent(points); e != 0) {  // as in knn_wspd
+  if (const int e = check_scale ? detail::working_scale_exponent(points) : 0; e != 0) {  // as in knn_wspd
     const std::vector<double> xyz = detail::scaled_copy(points, e);
-    KnnResult r = knn_kdtree(PointView(xyz.data(), points.size()), options);
+    KnnResult r = knn_kdtree_impl(PointView(xyz.data(), points.size()), options, false);
     for (double& d : r.dist2) d = std::ldexp(d, 2 * e);
     return r;
   }
   if (points.scalar_type() == ScalarType::f32) return detail::kdtree_impl<float>(points, options);
   return detail::kdtree_impl<double>(points, options);
+}
+
+}  // namespace
+
+KnnResult knn_kdtree(const PointView& points, const KnnKdtreeOptions& options) { return knn_kdtree_impl(points, options, true); }
+
+KnnResult detail::knn_kdtree_in_range(const PointView& points, const KnnKdtreeOptions& options) {
+  return knn_kdtree_impl(points, options, false);
 }
 
 }  // namespace lfsrecon

@@ -40,6 +40,7 @@
 #include <emmintrin.h>
 #endif
 
+#include "../core/in_range.hpp"
 #include "../core/working_scale.hpp"
 #include "knn_internal.hpp"
 #include "lfsrecon/core/error.hpp"
@@ -351,7 +352,9 @@ KnnResult knn_from_tree(const FairSplitTree& tree, const NearPairs& pairs, std::
 
 }  // namespace detail
 
-KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options) {
+namespace {
+
+KnnResult knn_wspd_impl(const PointView& points, const KnnWspdOptions& options, bool check_scale) {
   if (!(options.separation >= 2.0) || !std::isfinite(options.separation))
     throw Error(ErrorCode::invalid_argument,
                 "knn_wspd: separation " + std::to_string(options.separation) + " is not a finite value >= 2");
@@ -363,11 +366,11 @@ KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options) {
   if (n >= static_cast<std::size_t>(invalid_index))
     throw Error(ErrorCode::invalid_argument,
                 "knn_wspd: " + std::to_string(n) + " points exceed the 32-bit index range");
-  if (const int e = detail::working_scale_exponent(points); e != 0) {
+  if (const int e = check_scale ? detail::working_scale_exponent(points) : 0; e != 0) {
     // Squared distances would overflow or underflow: neighbours from an exactly scaled copy, the
     // distances scaled back (inf where the true value exceeds a double).
     const std::vector<double> xyz = detail::scaled_copy(points, e);
-    KnnResult r = knn_wspd(PointView(xyz.data(), n), options);
+    KnnResult r = knn_wspd_impl(PointView(xyz.data(), n), options, false);
     for (double& d : r.dist2) d = std::ldexp(d, 2 * e);
     return r;
   }
@@ -411,6 +414,14 @@ KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options) {
   detail::check_tree_for_k(tree, pairs, options.k);
   detail::queries_into(tree, pairs, options.k, result);
   return result;
+}
+
+}  // namespace
+
+KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options) { return knn_wspd_impl(points, options, true); }
+
+KnnResult detail::knn_wspd_in_range(const PointView& points, const KnnWspdOptions& options) {
+  return knn_wspd_impl(points, options, false);
 }
 
 }  // namespace lfsrecon

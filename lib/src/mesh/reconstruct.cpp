@@ -21,6 +21,7 @@
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/core/spatial_order.hpp"
 #include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
+#include "../core/in_range.hpp"
 #include "../core/working_scale.hpp"
 #include "../reinsert/insertion_order.hpp"
 
@@ -198,7 +199,9 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
                     "], the neighbours of each point's restricted Voronoi cell");
   // The cleaning is part of the "knn" stage: it is one kNN pass plus O(n k) scans on clean input
   // (a second pass only when it removed something), and the stage names are the CLI report's.
-  CleanResult clean = runner.run(0, [&] { return clean_points(points, knn_options, options.clean); });
+  // The stages get points in the working range (checked or scaled above), so they skip their own
+  // check - but for a cleaned strict subset, whose robust extent may differ (see below).
+  CleanResult clean = runner.run(0, [&] { return detail::clean_points_in_range(points, knn_options, options.clean); });
   out.diagnostics.duplicates = clean.duplicates;
   out.diagnostics.outliers = clean.outliers;
   out.diagnostics.clean = clean.diagnostics;
@@ -236,6 +239,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   }
   if (nw < 3) return give_up();
   KnnResult knn = std::move(clean.knn);
+  const bool in_range = nw == n;  // nothing removed: the points checked above
   LfsResult lfs = runner.run(1, [&] { return estimate_lfs(points, knn, options.lfs); });
   out.diagnostics.lfs = lfs.diagnostics;
   release(lfs.front_distance);
@@ -250,8 +254,9 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
       if (!std::isfinite(p)) p = 0.0;
   }
   NeighbourhoodGraph graph = runner.run(2, [&] {
-    return neighbourhood_graph(points, graph_phi.empty() ? std::span<const double>(lfs.phi) : std::span<const double>(graph_phi),
-                               &knn, options.graph);
+    const std::span<const double> phi = graph_phi.empty() ? std::span<const double>(lfs.phi) : std::span<const double>(graph_phi);
+    return in_range ? detail::neighbourhood_graph_in_range(points, phi, &knn, options.graph)
+                    : neighbourhood_graph(points, phi, &knn, options.graph);
   });
   out.diagnostics.graph = graph.diagnostics;
   knn = KnnResult{};
