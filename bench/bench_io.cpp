@@ -2,6 +2,11 @@
 // binary PLY (float xyz + float normals) to just reading the same file's bytes into memory, measured
 // alternately in the same run (target: < 2). Ascii PLY and XYZ reading and the writers' throughput
 // are reported for information (bytes/s and the same ratio against a raw read of their files).
+// Writers are timed by wall clock (UseRealTime: the binary writers encode on a second thread, and the
+// file system's share, e.g. freeing the replaced file, is wall time too). *_vs_RawWrite alternates the
+// writer with a raw write of the same byte count into the same directory (temporary, one ::write loop
+// from a filled buffer, close, rename), replacing an existing file (arg 1) or creating a new one (arg 0:
+// the target is removed outside the timed region), so the writer's overhead is the ratio.
 #include <benchmark/benchmark.h>
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -10,6 +15,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -163,15 +169,89 @@ void write_bench(benchmark::State& state, PlyEncoding enc) {
 void BM_WritePly_Binary(benchmark::State& s) { write_bench(s, PlyEncoding::binary_little_endian); }
 void BM_WritePly_Ascii(benchmark::State& s) { write_bench(s, PlyEncoding::ascii); }
 
-void BM_WriteMesh(benchmark::State& state, const char* ext) {
+TriangleMesh bench_mesh() {
   TriangleMesh m;
   m.vertices = cloud().xyz;
   for (index_t i = 0; i + 2 < kPoints; i += 3) m.triangles.insert(m.triangles.end(), {i, i + 1, i + 2});
+  return m;
+}
+
+void BM_WriteMesh(benchmark::State& state, const char* ext) {
+  const TriangleMesh m = bench_mesh();
   const std::string path = bench_dir() + "/w_mesh." + ext;
   for (auto _ : state) write_mesh(path, m);
   struct stat st {};
   ::stat(path.c_str(), &st);
   state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations()) * st.st_size);
+}
+
+/// The same file-system work as an atomic write of `bytes` bytes without the encoding: a temporary
+/// beside `target`, one ::write loop from a filled buffer, close, rename over `target`.
+void raw_write(const std::string& target, const char* data, std::size_t bytes) {
+  const std::string temp = target + ".raw-tmp";
+  const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+  if (fd < 0) std::abort();
+  std::size_t done = 0;
+  while (done < bytes) {
+    const ssize_t w = ::write(fd, data + done, bytes - done);
+    if (w <= 0) std::abort();
+    done += static_cast<std::size_t>(w);
+  }
+  if (::close(fd) != 0 || ::rename(temp.c_str(), target.c_str()) != 0) std::abort();
+}
+
+/// Alternates the writer and raw_write of the same byte count (order swapped every iteration, as in
+/// read_vs_raw); state.range(0) = 1: both replace an existing file, 0: both create a new one.
+void write_vs_raw(benchmark::State& state, const std::string& name, const std::function<void(const std::string&)>& write) {
+  const bool replace = state.range(0) != 0;
+  const std::string path = bench_dir() + "/" + name, raw_path = bench_dir() + "/raw_" + name;
+  write(path);
+  struct stat st {};
+  ::stat(path.c_str(), &st);
+  const auto bytes = static_cast<std::size_t>(st.st_size);
+  // A buffer of the file's bytes (page-faulted in before timing), so the raw write copies real data.
+  auto data = std::make_unique_for_overwrite<char[]>(bytes);
+  {
+    const int fd = ::open(path.c_str(), O_RDONLY);
+    std::size_t done = 0;
+    while (done < bytes) {
+      const ssize_t r = ::read(fd, data.get() + done, bytes - done);
+      if (r <= 0) std::abort();
+      done += static_cast<std::size_t>(r);
+    }
+    ::close(fd);
+  }
+  raw_write(raw_path, data.get(), bytes);
+  double raw = 0, writer = 0;
+  bool raw_first = true;
+  for (auto _ : state) {
+    if (!replace) {
+      state.PauseTiming();
+      ::unlink(path.c_str());
+      ::unlink(raw_path.c_str());
+      state.ResumeTiming();
+    }
+    auto time_raw = [&] { raw += seconds_of([&] { raw_write(raw_path, data.get(), bytes); }); };
+    auto time_writer = [&] { writer += seconds_of([&] { write(path); }); };
+    if (raw_first) time_raw(), time_writer();
+    else time_writer(), time_raw();
+    raw_first = !raw_first;
+  }
+  const auto it = static_cast<double>(state.iterations());
+  state.counters["raw_write_ms"] = 1e3 * raw / it;
+  state.counters["writer_ms"] = 1e3 * writer / it;
+  state.counters["ratio"] = writer / raw;
+  state.counters["writer_GB_per_s"] = static_cast<double>(bytes) * it / writer / 1e9;
+  state.counters["raw_GB_per_s"] = static_cast<double>(bytes) * it / raw / 1e9;
+  ::unlink(raw_path.c_str());
+}
+
+void BM_WritePlyBinary_vs_RawWrite(benchmark::State& s) {
+  write_vs_raw(s, "wr_binary.ply", [](const std::string& p) { write_point_cloud_ply(p, cloud()); });
+}
+void BM_WriteMeshPly_vs_RawWrite(benchmark::State& s) {
+  static const TriangleMesh m = bench_mesh();
+  write_vs_raw(s, "wr_mesh.ply", [](const std::string& p) { write_mesh(p, m); });
 }
 
 }  // namespace
@@ -181,11 +261,13 @@ BENCHMARK(BM_RawRead_BinaryPly)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ReadPointCloud_BinaryPly)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ReadAsciiPly_vs_RawRead)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ReadXyz_vs_RawRead)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_WritePly_Binary)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_WritePly_Ascii)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_WriteMesh, ply, "ply")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_WriteMesh, off, "off")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_WriteMesh, obj, "obj")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_WritePly_Binary)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_WritePlyBinary_vs_RawWrite)->Unit(benchmark::kMillisecond)->UseRealTime()->Arg(1)->Arg(0);
+BENCHMARK(BM_WritePly_Ascii)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_WriteMesh, ply, "ply")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_WriteMeshPly_vs_RawWrite)->Unit(benchmark::kMillisecond)->UseRealTime()->Arg(1)->Arg(0);
+BENCHMARK_CAPTURE(BM_WriteMesh, off, "off")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_WriteMesh, obj, "obj")->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
@@ -194,7 +276,7 @@ int main(int argc, char** argv) {
   std::remove((bench_dir() + "/bench_binary.ply").c_str());
   std::remove((bench_dir() + "/bench_ascii.ply").c_str());
   std::remove((bench_dir() + "/bench.xyz").c_str());
-  for (const char* f : {"/w_ascii.ply", "/w_binary.ply", "/w_mesh.ply", "/w_mesh.off", "/w_mesh.obj"})
+  for (const char* f : {"/w_ascii.ply", "/w_binary.ply", "/w_mesh.ply", "/w_mesh.off", "/w_mesh.obj", "/wr_binary.ply", "/wr_mesh.ply"})
     std::remove((bench_dir() + f).c_str());
   ::rmdir(bench_dir().c_str());
   return 0;

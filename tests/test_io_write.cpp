@@ -1,7 +1,8 @@
 // Tests of the writers: binary and ascii PLY round trips (bit-identical xyz, normals and properties of
 // every type), mesh writers read back by read_mesh, input validation, the atomic-write guarantee
 // (failure before, during and after writing leaves an existing target untouched and no temporary
-// behind; a write failing midway is provoked with RLIMIT_FSIZE in a forked child), check_writable.
+// behind; a write failing midway is provoked with RLIMIT_FSIZE in a forked child), check_writable; the binary
+// writers' bytes against an independent encoder (new and replaced targets, one thread), expect_size.
 #include <dirent.h>
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -17,8 +18,11 @@
 #include <limits>
 #include <random>
 #include <sstream>
+#include <type_traits>
 #include <string>
 #include <vector>
+
+#include <tbb/task_arena.h>
 
 #include "helpers/scratch_dir.hpp"
 #include "lfsrecon/core/error.hpp"
@@ -338,4 +342,159 @@ TEST(CheckWritable, RelativePathInTheCurrentDirectory) {
   write_point_cloud_ply("rel.ply", c);
   EXPECT_EQ(read_point_cloud("rel.ply").cloud.xyz, c.xyz);
   ASSERT_EQ(chdir(old), 0);
+}
+
+namespace {
+
+/// The binary PLY bytes of write_point_cloud_ply, encoded independently (one value at a time, little
+/// endian by shifts), to check the block-wise, pipelined writer byte for byte.
+template <typename T>
+void le(std::string& out, T v) {
+  using U = std::conditional_t<sizeof(T) == 1, std::uint8_t, std::conditional_t<sizeof(T) == 2, std::uint16_t,
+            std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>>>;
+  U u;
+  std::memcpy(&u, &v, sizeof v);
+  for (std::size_t b = 0; b < sizeof v; ++b) out += static_cast<char>((u >> (8 * b)) & 0xFF);
+}
+
+std::string expected_cloud_ply(const PointCloud& c) {
+  const char* names[] = {"char", "uchar", "short", "ushort", "int", "uint", "float", "double"};
+  std::string s = "ply\nformat binary_little_endian 1.0\ncomment written by lfsrecon\nelement vertex " +
+                  std::to_string(c.size()) + "\nproperty double x\nproperty double y\nproperty double z\n";
+  if (c.has_normals()) s += "property float nx\nproperty float ny\nproperty float nz\n";
+  for (const VertexProperty& p : c.properties) s += std::string("property ") + names[static_cast<int>(p.type)] + " " + p.name + "\n";
+  s += "end_header\n";
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    for (int d = 0; d < 3; ++d) le(s, c.xyz[3 * i + d]);
+    if (c.has_normals())
+      for (int d = 0; d < 3; ++d) le(s, c.normals[3 * i + d]);
+    for (const VertexProperty& p : c.properties) {
+      const double v = p.values[i];  // awkward_cloud's values are representable in their type
+      switch (p.type) {
+        case PropertyType::i8: le(s, static_cast<std::int8_t>(v)); break;
+        case PropertyType::u8: le(s, static_cast<std::uint8_t>(v)); break;
+        case PropertyType::i16: le(s, static_cast<std::int16_t>(v)); break;
+        case PropertyType::u16: le(s, static_cast<std::uint16_t>(v)); break;
+        case PropertyType::i32: le(s, static_cast<std::int32_t>(v)); break;
+        case PropertyType::u32: le(s, static_cast<std::uint32_t>(v)); break;
+        case PropertyType::f32: le(s, static_cast<float>(v)); break;
+        case PropertyType::f64: le(s, v); break;
+      }
+    }
+  }
+  return s;
+}
+
+std::string expected_mesh_ply(const TriangleMesh& m) {
+  std::string s = "ply\nformat binary_little_endian 1.0\ncomment written by lfsrecon\nelement vertex " +
+                  std::to_string(m.vertex_count()) + "\nproperty double x\nproperty double y\nproperty double z\nelement face " +
+                  std::to_string(m.triangle_count()) + "\nproperty list uchar int vertex_indices\nend_header\n";
+  for (double v : m.vertices) le(s, v);
+  for (std::size_t t = 0; t < m.triangle_count(); ++t) {
+    le(s, std::uint8_t{3});
+    for (int d = 0; d < 3; ++d) le(s, m.triangles[3 * t + d]);
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST(PlyWrite, BinaryBytesMatchAnIndependentEncoderForNewAndReplacedTargetsAndAnyThreadCount) {
+  // 20000 records of 62 bytes span several 256 KiB blocks and end in a partial one; 0 and 1 points
+  // have no full block. A new target takes the preallocating path, an existing one does not.
+  const std::string dir = fresh_dir("bytes");
+  for (std::size_t n : {std::size_t{0}, std::size_t{1}, std::size_t{20000}})
+    for (bool normals : {false, true}) {
+      SCOPED_TRACE(std::to_string(n) + (normals ? " normals" : ""));
+      const PointCloud c = awkward_cloud(n, normals);
+      const std::string expected = expected_cloud_ply(c);
+      const std::string path = dir + "/cloud.ply";
+      ::unlink(path.c_str());
+      write_point_cloud_ply(path, c);
+      EXPECT_TRUE(slurp(path) == expected) << "new target";
+      write_point_cloud_ply(path, c);
+      EXPECT_TRUE(slurp(path) == expected) << "replaced target";
+      ::unlink(path.c_str());
+      tbb::task_arena one(1);
+      one.execute([&] { write_point_cloud_ply(path, c); });
+      EXPECT_TRUE(slurp(path) == expected) << "one thread";
+    }
+  TriangleMesh m;
+  m.vertices.resize(3 * 30011);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (double& v : m.vertices) v = u(rng);
+  for (index_t t = 0; t + 2 < 30011; ++t) m.triangles.insert(m.triangles.end(), {t, (t * 7919u) % 30011u, t + 2});
+  const std::string expected = expected_mesh_ply(m);
+  const std::string path = dir + "/mesh.ply";
+  write_mesh(path, m);
+  EXPECT_TRUE(slurp(path) == expected) << "new mesh";
+  write_mesh(path, m);
+  EXPECT_TRUE(slurp(path) == expected) << "replaced mesh";
+  tbb::task_arena one(1);
+  one.execute([&] { write_mesh(path, m); });
+  EXPECT_TRUE(slurp(path) == expected) << "mesh, one thread";
+}
+
+TEST(AtomicWrite, ExpectSizeKeepsExactlyTheBytesWritten) {
+  const std::string dir = fresh_dir("expect_size");
+  const std::string path = dir + "/out.bin";
+  const std::string big(200000, 'q');  // >= 64 KiB: written directly, not through the buffer
+  // Announced more than written (new target: preallocated, then cut), less than written, and with an
+  // existing target (no preallocation).
+  write_file_atomically(path, [&](AtomicFileWriter& out) {
+    out.write("head");
+    out.expect_size(1 << 20);
+    out.write(big);
+  });
+  EXPECT_EQ(slurp(path), "head" + big);
+  struct stat st {};
+  ASSERT_EQ(::stat(path.c_str(), &st), 0);
+  EXPECT_EQ(static_cast<std::size_t>(st.st_size), 4 + big.size());
+  ::unlink(path.c_str());
+  write_file_atomically(path, [&](AtomicFileWriter& out) {
+    out.expect_size(10);
+    out.write(big);
+    out.write("tail");
+  });
+  EXPECT_EQ(slurp(path), big + "tail");
+  write_file_atomically(path, [&](AtomicFileWriter& out) {
+    out.expect_size(1 << 20);
+    out.write("small");
+  });
+  EXPECT_EQ(slurp(path), "small");
+  EXPECT_EQ(dir_entries(dir), std::vector<std::string>{"out.bin"});
+}
+
+TEST(AtomicWrite, NewTargetBeyondTheFileSizeLimitFailsAndLeavesNothing) {
+  // In a child limited to 64 KiB: a new binary PLY target is refused when its size is announced
+  // (fallocate: EFBIG), a direct ::write without announcement fails midway; both are Error(io) naming
+  // the path and leave no file. Exit codes: 0 = as expected, 2 = no error, 3 = another error.
+  const std::string dir = fresh_dir("fsize_new");
+  const PointCloud c = awkward_cloud(20000, true);
+  for (int variant = 0; variant < 2; ++variant) {
+    const std::string target = dir + (variant == 0 ? "/new.ply" : "/new.bin");
+    const pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      signal(SIGXFSZ, SIG_IGN);
+      rlimit lim{65536, 65536};
+      setrlimit(RLIMIT_FSIZE, &lim);
+      int code = 2;
+      try {
+        if (variant == 0) write_point_cloud_ply(target, c);
+        else write_file_atomically(target, [](AtomicFileWriter& out) { out.write(std::string(300000, 'z')); });
+      } catch (const Error& e) {
+        code = e.code() == ErrorCode::io && std::string(e.what()).find(target) != std::string::npos ? 0 : 3;
+      } catch (...) {
+        code = 3;
+      }
+      _exit(code);
+    }
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFEXITED(status));
+    EXPECT_EQ(WEXITSTATUS(status), 0) << target;
+    EXPECT_TRUE(dir_entries(dir).empty());
+  }
 }

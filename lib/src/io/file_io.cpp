@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <limits>
 #include <string>
 
 #include "io_detail.hpp"
@@ -50,6 +51,7 @@ int create_temp_beside(const std::string& target, std::string& temp_path) {
 }
 
 constexpr std::size_t kBufferSize = std::size_t{1} << 20;
+constexpr std::size_t kDirectWrite = std::size_t{64} << 10;  // writes at least this large skip the buffer
 
 }  // namespace
 
@@ -111,6 +113,13 @@ AtomicFileWriter::~AtomicFileWriter() { abandon(); }
 void AtomicFileWriter::write(const void* data, std::size_t n) {
   const char* p = static_cast<const char*>(data);
   if (fd_ < 0) detail::fail(ErrorCode::io, "cannot write '" + target_ + "': the file is already closed");
+  if (n >= kDirectWrite) {
+    // A large block goes to the kernel straight from the caller's memory: copying it into the buffer
+    // first cost a second pass over every byte (6% of a binary PLY write's cycles, perf).
+    flush_buffer();
+    write_all(p, n);
+    return;
+  }
   while (n > 0) {
     if (used_ == kBufferSize) flush_buffer();
     const std::size_t take = n < kBufferSize - used_ ? n : kBufferSize - used_;
@@ -121,10 +130,39 @@ void AtomicFileWriter::write(const void* data, std::size_t n) {
   }
 }
 
+void AtomicFileWriter::expect_size(std::uint64_t bytes) {
+  if (fd_ < 0) detail::fail(ErrorCode::io, "cannot write '" + target_ + "': the file is already closed");
+  if (bytes <= written_ + used_ || allocated_ != 0) return;
+  // Replacing an existing target: leave allocation to the file system (see the header: ext4 flushes a
+  // delayed-allocation file before it replaces another one, which keeps old-or-new across a crash).
+  struct stat st {};
+  if (::stat(target_.c_str(), &st) == 0) return;
+  if (bytes > static_cast<std::uint64_t>(std::numeric_limits<off_t>::max()))
+    detail::fail(ErrorCode::io, "cannot write '" + target_ + "': " + std::to_string(bytes) + " bytes exceed the file size limit");
+  // fallocate, not posix_fallocate: glibc emulates the latter by writing zeros where the file system
+  // has no fallocate, which would double the bytes written.
+  int r;
+  do r = ::fallocate(fd_, 0, 0, static_cast<off_t>(bytes));
+  while (r != 0 && errno == EINTR);
+  if (r == 0) {
+    allocated_ = bytes;
+    return;
+  }
+  if (errno == ENOSPC || errno == EFBIG || errno == EDQUOT || errno == EIO)
+    detail::fail(ErrorCode::io, "cannot write '" + target_ + "': cannot allocate " + std::to_string(bytes) +
+                                    " bytes: " + sys_reason());
+  // EOPNOTSUPP, ENOSYS, EINVAL...: no preallocation on this file system; the writes allocate as usual.
+}
+
 void AtomicFileWriter::flush_buffer() {
+  write_all(buffer_.get(), used_);
+  used_ = 0;
+}
+
+void AtomicFileWriter::write_all(const char* p, std::size_t n) {
   std::size_t done = 0;
-  while (done < used_) {
-    const ssize_t w = ::write(fd_, buffer_.get() + done, used_ - done);
+  while (done < n) {
+    const ssize_t w = ::write(fd_, p + done, n - done);
     if (w < 0) {
       if (errno == EINTR) continue;
       detail::fail(ErrorCode::io, "cannot write '" + target_ + "': " + sys_reason());
@@ -135,11 +173,18 @@ void AtomicFileWriter::flush_buffer() {
     }
     done += static_cast<std::size_t>(w);
   }
-  used_ = 0;
+  written_ += n;
 }
 
 void AtomicFileWriter::finish() {
   flush_buffer();
+  // Fewer bytes than expect_size announced: drop the preallocated tail so the file holds what was written.
+  if (allocated_ > written_) {
+    int r;
+    do r = ::ftruncate(fd_, static_cast<off_t>(written_));
+    while (r != 0 && errno == EINTR);
+    if (r != 0) detail::fail(ErrorCode::io, "cannot write '" + target_ + "': cannot set the final size: " + sys_reason());
+  }
   const int fd = fd_;
   fd_ = -1;
   if (::close(fd) != 0) {

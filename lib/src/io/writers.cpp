@@ -2,13 +2,19 @@
 // triangle meshes as PLY (binary LE), OFF and OBJ. All output goes through write_file_atomically.
 // Ascii numbers use the shortest round-trip form (std::to_chars), so text output reads back exactly.
 // Inputs are validated first (Error(invalid_argument)); cost O(points + triangles); reentrant.
+// Binary records are encoded in 256 KiB blocks; the next block is encoded on a TBB task (in the
+// caller's arena) while the current one is written, so encoding overlaps the kernel's copy into the
+// page cache. The bytes do not depend on the block size or on the thread count.
 #include <algorithm>
 #include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <utility>
 #include <vector>
+
+#include <tbb/task_group.h>
 
 #include "io_detail.hpp"
 
@@ -66,6 +72,17 @@ void put(unsigned char*& p, T v) {
   p += sizeof(T);
 }
 
+/// Three values of T in file order (little endian): one copy on little-endian hosts.
+template <typename T>
+void put_array(unsigned char*& p, const T* v) {
+  if constexpr (std::endian::native == std::endian::little) {
+    std::memcpy(p, v, 3 * sizeof(T));
+    p += 3 * sizeof(T);
+  } else {
+    for (int d = 0; d < 3; ++d) put(p, v[d]);
+  }
+}
+
 void put_property(unsigned char*& p, PropertyType t, double v) {
   switch (t) {
     case PropertyType::i8: put(p, to_integer<std::int8_t>(v)); break;
@@ -115,6 +132,34 @@ void text_property(TextLine& line, PropertyType t, double v, char sep) {
     case PropertyType::u32: line.num(to_integer<std::uint32_t>(v), sep); break;
     case PropertyType::f32: line.num(static_cast<float>(v), sep); break;
     case PropertyType::f64: line.num(v, sep); break;
+  }
+}
+
+/// Writes `count` records of `record` bytes: encode(first, last, dst) fills dst with records
+/// [first, last) and returns the bytes it wrote. Block k is written while block k+1 is encoded on a
+/// TBB task; in an arena with one thread the task runs in wait(), i.e. after the write (same bytes).
+/// Two 256 KiB blocks stay within a core's L2, so the kernel copies from cache.
+template <typename Encode>
+void write_records(AtomicFileWriter& out, std::size_t count, std::size_t record, const Encode& encode) {
+  if (count == 0) return;
+  constexpr std::size_t kBlockBytes = std::size_t{256} << 10;
+  const std::size_t per_block = std::max<std::size_t>(1, kBlockBytes / record);
+  std::vector<unsigned char> buf[2] = {std::vector<unsigned char>(record * std::min(count, per_block)),
+                                       std::vector<unsigned char>(count > per_block ? record * per_block : 0)};
+  std::size_t len[2] = {encode(0, std::min(count, per_block), buf[0].data()), 0};
+  int cur = 0;
+  for (std::size_t start = 0; start < count; start += per_block, cur ^= 1) {
+    const std::size_t next = start + per_block;
+    tbb::task_group tasks;
+    if (next < count)
+      tasks.run([&, next, nxt = cur ^ 1] { len[nxt] = encode(next, std::min(count, next + per_block), buf[nxt].data()); });
+    try {
+      out.write(buf[cur].data(), len[cur]);
+    } catch (...) {
+      tasks.wait();  // the task uses this frame's buffers: let it finish before unwinding
+      throw;
+    }
+    tasks.wait();
   }
 }
 
@@ -170,21 +215,27 @@ void write_point_cloud_ply(const std::string& path, const PointCloud& cloud, Ply
   write_file_atomically(path, [&](AtomicFileWriter& out) {
     out.write(header);
     if (encoding == PlyEncoding::binary_little_endian) {
-      // Records are encoded a block at a time and handed to the writer in one call: one call per
-      // 36-byte record (an out-of-line buffered copy) took most of the write's CPU time.
-      constexpr std::size_t kBlock = 1024;
-      std::vector<unsigned char> buf(record * kBlock);
-      for (std::size_t start = 0; start < n; start += kBlock) {
-        const std::size_t end = std::min(n, start + kBlock);
-        unsigned char* p = buf.data();
-        for (std::size_t i = start; i < end; ++i) {
-          for (int d = 0; d < 3; ++d) put(p, cloud.xyz[3 * i + d]);
-          if (normals)
-            for (int d = 0; d < 3; ++d) put(p, cloud.normals[3 * i + d]);
-          for (const VertexProperty& pr : cloud.properties) put_property(p, pr.type, pr.values[i]);
+      // Blocks of records per writer call (one call per 36-byte record, an out-of-line buffered copy,
+      // took most of the write's CPU time), encoded while the previous block is written.
+      out.expect_size(header.size() + static_cast<std::uint64_t>(n) * record);
+      // The encoder reads through local pointers (also what the task captures): stores through
+      // unsigned char* may alias anything, so through `cloud` every vector's data pointer would be
+      // reloaded after each store. (The loop is bound by reading the arrays from memory either way.)
+      const double* xyz = cloud.xyz.data();
+      const float* nrm = normals ? cloud.normals.data() : nullptr;
+      std::vector<std::pair<PropertyType, const double*>> columns;
+      for (const VertexProperty& pr : cloud.properties) columns.emplace_back(pr.type, pr.values.data());
+      const std::pair<PropertyType, const double*>* col = columns.data();
+      const std::size_t ncol = columns.size();
+      write_records(out, n, record, [=](std::size_t first, std::size_t last, unsigned char* dst) {
+        unsigned char* p = dst;
+        for (std::size_t i = first; i < last; ++i) {
+          put_array(p, xyz + 3 * i);
+          if (nrm) put_array(p, nrm + 3 * i);
+          for (std::size_t j = 0; j < ncol; ++j) put_property(p, col[j].first, col[j].second[i]);
         }
-        out.write(buf.data(), static_cast<std::size_t>(p - buf.data()));
-      }
+        return static_cast<std::size_t>(p - dst);
+      });
       return;
     }
     TextLine line;
@@ -214,23 +265,23 @@ void write_mesh(const std::string& path, const TriangleMesh& mesh) {
                                " vertex_indices\nend_header\n";
     write_file_atomically(path, [&](AtomicFileWriter& out) {
       out.write(header);
-      // A block of records per writer call, as in write_point_cloud_ply.
-      constexpr std::size_t kBlock = 1024;
-      std::vector<unsigned char> buf(24 * kBlock);
-      for (std::size_t start = 0; start < nv; start += kBlock) {
-        unsigned char* p = buf.data();
-        for (std::size_t i = start; i < std::min(nv, start + kBlock); ++i)
-          for (int d = 0; d < 3; ++d) put(p, mesh.vertices[3 * i + d]);
-        out.write(buf.data(), static_cast<std::size_t>(p - buf.data()));
-      }
-      for (std::size_t start = 0; start < nt; start += kBlock) {
-        unsigned char* p = buf.data();
-        for (std::size_t t = start; t < std::min(nt, start + kBlock); ++t) {
+      // Blocks of records, encoded while the previous block is written, as in write_point_cloud_ply.
+      out.expect_size(header.size() + static_cast<std::uint64_t>(nv) * 24 + static_cast<std::uint64_t>(nt) * 13);
+      const double* vertices = mesh.vertices.data();  // locals, not mesh.*: see write_point_cloud_ply
+      const index_t* triangles = mesh.triangles.data();
+      write_records(out, nv, 24, [=](std::size_t first, std::size_t last, unsigned char* dst) {
+        unsigned char* p = dst;
+        for (std::size_t i = first; i < last; ++i) put_array(p, vertices + 3 * i);
+        return static_cast<std::size_t>(p - dst);
+      });
+      write_records(out, nt, 13, [=](std::size_t first, std::size_t last, unsigned char* dst) {
+        unsigned char* p = dst;
+        for (std::size_t t = first; t < last; ++t) {
           put(p, std::uint8_t{3});
-          for (int d = 0; d < 3; ++d) put(p, mesh.triangles[3 * t + d]);
+          put_array(p, triangles + 3 * t);
         }
-        out.write(buf.data(), static_cast<std::size_t>(p - buf.data()));
-      }
+        return static_cast<std::size_t>(p - dst);
+      });
     });
     return;
   }
