@@ -5,11 +5,13 @@
 // the ground-truth sampling radius r(s) and the near-boundary flag.
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -442,6 +444,103 @@ TEST(EstimateLfs, ScaleAndTranslationInvariance) {
     EXPECT_LE(worst, c.tol) << "scale " << c.scale << " shift " << c.shift;
     EXPECT_EQ(flag_diff, 0u) << "scale " << c.scale << " shift " << c.shift;
   }
+}
+
+// The closed-form PCA step (detail::smallest_eigenpair) against Eigen's iterative solver on random
+// and adversarial covariances: random rotations with eigenvalues spread over 12 decades, near-
+// repeated smallest or largest pairs, a huge shift (A + 1e6 I), centred covariances of planar
+// points at offsets of 1e6, exactly axis-aligned planes, lines (rank 1) and isotropic matrices.
+// Where the relative eigen-gap g = (λ1 - λ0) / max |λ| is >= 1e-6 the normals agree to 1e-6 rad
+// (measured worst 6e-8, just above the iterative threshold; the closed form's error is about
+// u / g^2); everywhere the result is a unit eigenvector of the returned λ0.
+TEST(EstimateLfs, ClosedFormNormalMatchesTheIterativeSolver) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto decades = [&](double lo, double hi) { return std::pow(10.0, lo + (hi - lo) * (u(rng) + 1) / 2); };
+  std::size_t closed_form = 0, compared = 0;
+  double worst_angle = 0, worst_ev0 = 0, worst_ev12 = 0;
+  for (int trial = 0; trial < 40000; ++trial) {
+    const int kind = trial % 8;
+    Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+    if (kind <= 3) {
+      const Eigen::Matrix3d r = Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
+      Eigen::Vector3d d(decades(kind == 1 ? -12 : -4, 0), decades(-2, 2), decades(-2, 2));
+      if (kind == 2) d(1) = d(0) * (1 + decades(-10, 0));  // near-repeated smallest pair
+      if (kind == 3) d(2) = d(1) * (1 + decades(-12, 0));  // near-repeated pair above it
+      a = r * d.asDiagonal() * r.transpose();
+      if (kind == 0 && trial % 16 == 0) a += 1e6 * Eigen::Matrix3d::Identity();
+    } else if (kind == 4) {  // centred covariance of 17 (nearly) planar points at an offset of 1e6
+      const Eigen::Vector3d c(1e6 * u(rng), 1e6 * u(rng), 1e6 * u(rng)), e1(u(rng), u(rng), u(rng)),
+          e2(u(rng), u(rng), u(rng));
+      const double lift = trial % 3 == 0 ? 1e-3 : 0.0;
+      std::vector<Eigen::Vector3d> p;
+      Eigen::Vector3d m = Eigen::Vector3d::Zero();
+      for (int i = 0; i < 17; ++i) {
+        p.push_back(c + u(rng) * e1 + u(rng) * e2 + lift * u(rng) * e1.cross(e2));
+        m += p.back();
+      }
+      m /= 17.0;
+      for (const Eigen::Vector3d& x : p) a += (x - m) * (x - m).transpose();
+    } else if (kind == 5) {  // a line, exactly or up to 1e-9
+      const Eigen::Vector3d e(u(rng), u(rng), u(rng));
+      a = 10 * e * e.transpose();
+      if (trial % 3 == 0) a += 1e-9 * Eigen::Matrix3d::Identity();
+    } else if (kind == 6) {  // isotropic, exactly or up to 1e-10
+      a = decades(-3, 3) * Eigen::Matrix3d::Identity();
+      if (trial % 2) {
+        Eigen::Matrix3d e;
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) e(i, j) = u(rng);
+        a += 1e-10 * a(0, 0) * (e + e.transpose());
+      }
+    } else {  // an axis-aligned plane (exact zeros), possibly with its normal along x
+      a(0, 0) = decades(-1, 1);
+      a(1, 1) = decades(-1, 1);
+      a(0, 1) = a(1, 0) = 0.3 * u(rng);
+      if (trial % 2) a(2, 2) = 1e-3 * decades(-1, 1);
+      if (trial % 4 == 1) {
+        Eigen::PermutationMatrix<3> perm;
+        perm.setIdentity();
+        std::swap(perm.indices()[0], perm.indices()[2]);
+        a = perm * a * perm.transpose();
+      }
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> ref(a);
+    const detail::SmallestEigenpair r = detail::smallest_eigenpair(a(0, 0), a(0, 1), a(0, 2), a(1, 1), a(1, 2), a(2, 2));
+    const Eigen::Vector3d v(r.vector[0], r.vector[1], r.vector[2]);
+    const double scale = ref.eigenvalues().cwiseAbs().maxCoeff();
+    ASSERT_NEAR(v.norm(), 1.0, 1e-15) << "trial " << trial;
+    ASSERT_LE((a * v - r.eigenvalues[0] * v).norm(), 1e-10 * scale) << "trial " << trial;
+    if (kind == 5 || kind == 6) {
+      EXPECT_TRUE(r.iterative) << "trial " << trial;  // repeated λ0
+    }
+    if (r.iterative) continue;
+    ++closed_form;
+    worst_ev0 = std::max(worst_ev0, std::fabs(r.eigenvalues[0] - ref.eigenvalues()(0)) / scale);
+    for (int j = 1; j < 3; ++j) worst_ev12 = std::max(worst_ev12, std::fabs(r.eigenvalues[j] - ref.eigenvalues()(j)) / scale);
+    const double g = (ref.eigenvalues()(1) - ref.eigenvalues()(0)) / scale;
+    if (g < 1e-6) continue;
+    ++compared;
+    // atan2 of |cross| and |dot|: acos of the dot product cannot resolve angles below ~1.5e-8.
+    const Eigen::Vector3d w = ref.eigenvectors().col(0);
+    const double angle = std::atan2(v.cross(w).norm(), std::fabs(v.dot(w)));
+    worst_angle = std::max(worst_angle, angle);
+    ASSERT_LE(angle, 1e-6) << "trial " << trial << " g " << g;
+  }
+  std::printf("[ measured ] closed form %zu of 40000, compared %zu: worst angle %.3g rad, eigenvalue errors / max|λ|: "
+              "smallest %.3g, others %.3g\n", closed_form, compared, worst_angle, worst_ev0, worst_ev12);
+  EXPECT_GE(compared, 20000u);  // most matrices take the closed form
+  EXPECT_LE(worst_ev0, 1e-10);
+  EXPECT_LE(worst_ev12, 1e-7);  // sqrt(u) where the two largest (nearly) coincide
+  // An exactly planar neighbourhood gets the exact axis (its projections stay exact).
+  const detail::SmallestEigenpair z = detail::smallest_eigenpair(2.0, 0.5, 0.0, 3.0, 0.0, 0.0);
+  EXPECT_FALSE(z.iterative);
+  EXPECT_EQ(std::fabs(z.vector[2]), 1.0);
+  EXPECT_EQ(z.vector[0], 0.0);
+  EXPECT_EQ(z.vector[1], 0.0);
+  // Not finite: the iterative solver's answer, no crash.
+  EXPECT_TRUE(detail::smallest_eigenpair(std::numeric_limits<double>::quiet_NaN(), 0, 0, 1, 0, 1).iterative);
+  EXPECT_TRUE(detail::smallest_eigenpair(std::numeric_limits<double>::infinity(), 0, 0, 1, 0, 1).iterative);
 }
 
 #ifdef LFSRECON_HAVE_SAMPLERS

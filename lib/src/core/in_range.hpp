@@ -13,6 +13,7 @@
 #include "lfsrecon/knn/knn.hpp"
 #include "lfsrecon/knn/knn_kdtree.hpp"
 #include "lfsrecon/knn/knn_wspd.hpp"
+#include "lfsrecon/lfs/estimate_lfs.hpp"
 
 namespace lfsrecon::detail {
 
@@ -22,5 +23,6 @@ KnnResult all_knn_in_range(const PointView& points, const KnnOptions& options);
 CleanResult clean_points_in_range(const PointView& points, const KnnOptions& knn_options, const CleanOptions& options);
 NeighbourhoodGraph neighbourhood_graph_in_range(const PointView& points, std::span<const double> phi, const KnnResult* knn,
                                                 const NeighbourhoodGraphOptions& options);
+LfsResult estimate_lfs_in_range(const PointView& points, const KnnResult& knn, const LfsOptions& options);
 
 }  // namespace lfsrecon::detail

@@ -80,11 +80,68 @@
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
 
+#include "../core/in_range.hpp"
 #include "../core/working_scale.hpp"
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/lfs/restricted_voronoi_cell.hpp"
 
 namespace lfsrecon {
+
+// Why a closed form of our own: Eigen's iterative SelfAdjointEigenSolver costs several times more,
+// and its computeDirect builds all three eigenvectors while run() needs only the normal. From the
+// math:
+//  * B = (A - q I) / p with q = tr A / 3 and p = sqrt(tr (A - q I)^2 / 6) has tr B = 0 and
+//    tr B^2 = 6, so its characteristic polynomial is β^3 - 3 β - det B and its eigenvalues are
+//    β_j = 2 cos(θ + 2πj/3), θ = acos(det B / 2) / 3 in [0, π/3] (j = 1 the smallest, j = 0 the
+//    largest), all in [-2, 2]. Shifting first keeps the eigenvalue differences at full precision
+//    relative to p; scaling keeps every product O(1).
+//  * With β0 the smallest, M = B - β0 I is positive semidefinite of rank 2, and its adjugate is
+//    (β1 - β0)(β2 - β0) v vᵀ: column c of adj M (the cross product of rows c+1 and c+2 of M) has
+//    length proportional to |v_c|, so the column with the largest diagonal entry (a 2x2 cofactor) is
+//    the best conditioned cross product, chosen without forming the other two.
+//  * That cofactor is >= (β1 - β0)(β2 - β0) / 3 >= β1 - β0 (β2 - β0 >= 3 when tr B = 0, tr B^2 = 6).
+//    β0 carries an error of about u (1 + |q| / p) / (β1 - β0) (the rounding of A - q I, amplified
+//    by the cubic near a double root), which tilts v by that over β1 - β0 again: requiring
+//    cofactor^2 > 1e-8 (1 + |q| / p) keeps the tilt near 1e-8. Below it λ0 is (nearly) repeated and
+//    v is not determined by M's rows in floating point; the iterative solver decides.
+detail::SmallestEigenpair detail::smallest_eigenpair(double a00, double a01, double a02, double a11, double a12,
+                                                     double a22) noexcept {
+  const double q = (a00 + a11 + a22) / 3.0;
+  const double d0 = a00 - q, d1 = a11 - q, d2 = a22 - q;
+  const double p2 = (d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0;
+  if (p2 > 0 && p2 <= std::numeric_limits<double>::max()) {  // false for NaN, inf and A = q I
+    const double p = std::sqrt(p2), ip = 1.0 / p;
+    const double b00 = d0 * ip, b11 = d1 * ip, b22 = d2 * ip, b01 = a01 * ip, b02 = a02 * ip, b12 = a12 * ip;
+    const double det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02);
+    constexpr double kTwoPi = 6.28318530717958647692;
+    const double beta0 = 2.0 * std::cos((std::acos(std::clamp(0.5 * det, -1.0, 1.0)) + kTwoPi) / 3.0);
+    // The other two roots of β^3 - 3 β - det B = (β - β0)(β^2 + β0 β + β0^2 - 3): one square root
+    // instead of a second trigonometric function.
+    const double r = std::sqrt(std::max(0.0, 3.0 * (2.0 - beta0) * (2.0 + beta0)));
+    const double beta1 = -0.5 * (beta0 + r), beta2 = 0.5 * (r - beta0);
+    const double m00 = b00 - beta0, m11 = b11 - beta0, m22 = b22 - beta0;
+    const double c0 = m11 * m22 - b12 * b12, c1 = m00 * m22 - b02 * b02, c2 = m00 * m11 - b01 * b01;
+    const double x01 = b02 * b12 - b01 * m22, x02 = b01 * b12 - b02 * m11, x12 = b01 * b02 - b12 * m00;
+    // Column choice by index arithmetic, not branches: which cofactor is largest follows the
+    // normal's largest axis, a coin flip over the samples of a curved surface.
+    const double adj[3][3] = {{c0, x01, x02}, {x01, c1, x12}, {x02, x12, c2}};
+    int col = c1 > c0;
+    col = c2 > adj[col][col] ? 2 : col;
+    const double* v = adj[col];
+    if (v[col] * v[col] > 1e-8 * (1.0 + std::fabs(q) * ip)) {
+      // Divided, not multiplied by the reciprocal: an axis-aligned normal comes out exactly
+      // (0, 0, 1) (sqrt(fl(c^2)) = |c|), so exactly planar input keeps exact projections.
+      const double len = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+      return {{q + p * beta0, q + p * beta1, q + p * beta2}, {v[0] / len, v[1] / len, v[2] / len}, false};
+    }
+  }
+  Eigen::Matrix3d a;
+  a << a00, a01, a02, a01, a11, a12, a02, a12, a22;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(a);
+  const Eigen::Vector3d ev = es.eigenvalues(), v = es.eigenvectors().col(0);
+  return {{ev(0), ev(1), ev(2)}, {v(0), v(1), v(2)}, true};
+}
+
 namespace {
 
 using detail::HalfPlane;
@@ -262,18 +319,20 @@ class PointWorker {
       yz += dy * dz;
       zz += dz * dz;
     }
-    Eigen::Matrix3d cov;
-    cov << xx, xy, xz, xy, yy, yz, xz, yz, zz;
-    Eigen::Vector3d ev, n0;
-    direct_normal(cov, ev, n0);
-    if (!(ev(1) - ev(0) >= 1e-3 * ev(2))) {
+    const detail::SmallestEigenpair pca = detail::smallest_eigenpair(xx, xy, xz, yy, yz, zz);
+    Eigen::Vector3d ev(pca.eigenvalues[0], pca.eigenvalues[1], pca.eigenvalues[2]);
+    Eigen::Vector3d n(pca.vector[0], pca.vector[1], pca.vector[2]);  // unit either way
+    if (pca.iterative) {
+      r.bits |= kPcaFallback;
+    } else if (!(ev(1) - ev(0) >= 1e-3 * ev(2))) {
+      Eigen::Matrix3d cov;
+      cov << xx, xy, xz, xy, yy, yz, xz, yz, zz;
       solver_.compute(cov);
       ev = solver_.eigenvalues();
-      n0 = solver_.eigenvectors().col(0);
+      n = solver_.eigenvectors().col(0);
       r.bits |= kPcaFallback;
     }
     if (!(ev(2) > 0) || !(ev(1) > 1e-12 * ev(2))) return r;  // collinear neighbourhood
-    Eigen::Vector3d n = n0.normalized();
     int big = 0;
     for (int d = 1; d < 3; ++d)
       if (std::fabs(n(d)) > std::fabs(n(big))) big = d;
@@ -518,41 +577,6 @@ class PointWorker {
     return std::fabs(co[0] - cs[0]);
   }
 
-  // Eigen's SelfAdjointEigenSolver::computeDirect restricted to what run() reads: the eigenvalues
-  // and the eigenvector of the smallest one, by the same steps on the same types (Eigen 3.3/3.4's
-  // direct_selfadjoint_eigenvalues<.., 3, false>), so the bits are those of computeDirect. Why:
-  // computeDirect also builds the other two eigenvectors (a second kernel extraction, a cross
-  // product, two normalisations), about a third of its cost, which the normal never uses.
-  // When the smallest eigenvalue is the most distinct one, or whenever the two smallest are not
-  // numerically equal, computeDirect takes col(0) as the kernel of (scaled cov - ev0 I); in the
-  // remaining case (its test for ev0 == ev1, where the fallback or the collinear exit decides
-  // anyway) this defers to computeDirect itself.
-  void direct_normal(const Eigen::Matrix3d& mat, Eigen::Vector3d& eivals, Eigen::Vector3d& col0) noexcept {
-    using Direct = Eigen::internal::direct_selfadjoint_eigenvalues<Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>, 3, false>;
-    const double shift = mat.trace() / 3.0;
-    Eigen::Matrix3d scaled = mat.template selfadjointView<Eigen::Lower>();
-    scaled.diagonal().array() -= shift;
-    const double scale = scaled.cwiseAbs().maxCoeff();
-    if (scale > 0) scaled /= scale;
-    Direct::computeRoots(scaled, eivals);
-    if ((eivals(2) - eivals(0)) <= Eigen::NumTraits<double>::epsilon()) {
-      col0 = Eigen::Vector3d::UnitX();  // computeDirect's identity eigenvectors
-    } else if (const double d1 = eivals(1) - eivals(0);
-               eivals(2) - eivals(1) > d1 && d1 <= 2 * Eigen::NumTraits<double>::epsilon() * d1) {
-      solver_.computeDirect(mat);
-      eivals = solver_.eigenvalues();
-      col0 = solver_.eigenvectors().col(0);
-      return;
-    } else {
-      Eigen::Matrix3d tmp = scaled;
-      tmp.diagonal().array() -= eivals(0);
-      Eigen::Vector3d representative;
-      Direct::extract_kernel(tmp, col0, representative);
-    }
-    eivals *= scale;
-    eivals.array() += shift;
-  }
-
   // Fast sufficient test for Lemma 5 without sorting: mark the pseudo-angle sectors hit by the test
   // directions; if from every hit sector the next hit sector lies within reach (the angular extent
   // from the start of the one to the end of the other is below the threshold), no gap between
@@ -726,7 +750,9 @@ class PointWorker {
 
 }  // namespace
 
-LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsOptions& options) {
+namespace {
+
+LfsResult estimate_lfs_impl(const PointView& points, const KnnResult& knn, const LfsOptions& options, bool check_scale) {
   const std::size_t n = points.size();
   if (knn.size() != n && !(n == 0 && knn.indices.empty()))
     throw Error(ErrorCode::invalid_argument, "estimate_lfs: kNN result has " + std::to_string(knn.size()) +
@@ -749,12 +775,12 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
     throw Error(ErrorCode::invalid_argument,
                 "estimate_lfs: layer_* options must be >= 0 and the layer angles in [0, 90) degrees");
 
-  if (const int e = detail::working_scale_exponent(points); e != 0) {
+  if (const int e = check_scale ? detail::working_scale_exponent(points) : 0; e != 0) {
     // The predicates multiply squared distances, which overflow or underflow at such scales
     // (core/working_scale.hpp): φ of an exactly scaled copy, its rows' distances recomputed there
     // (the given ones may be inf or 0), lengths scaled back.
     const std::vector<double> xyz = detail::scaled_copy(points, e);
-    LfsResult r = estimate_lfs(PointView(xyz.data(), n), detail::rescaled_knn(knn, xyz), options);
+    LfsResult r = estimate_lfs_impl(PointView(xyz.data(), n), detail::rescaled_knn(knn, xyz), options, false);
     for (double& v : r.phi) v = std::ldexp(v, e);
     for (double& v : r.front_distance) v = std::ldexp(v, e);
     return r;
@@ -864,6 +890,16 @@ LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsO
   dg.points = n;
   res.diagnostics = dg;
   return res;
+}
+
+}  // namespace
+
+LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsOptions& options) {
+  return estimate_lfs_impl(points, knn, options, true);
+}
+
+LfsResult detail::estimate_lfs_in_range(const PointView& points, const KnnResult& knn, const LfsOptions& options) {
+  return estimate_lfs_impl(points, knn, options, false);
 }
 
 }  // namespace lfsrecon

@@ -240,7 +240,9 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   if (nw < 3) return give_up();
   KnnResult knn = std::move(clean.knn);
   const bool in_range = nw == n;  // nothing removed: the points checked above
-  LfsResult lfs = runner.run(1, [&] { return estimate_lfs(points, knn, options.lfs); });
+  LfsResult lfs = runner.run(1, [&] {
+    return in_range ? detail::estimate_lfs_in_range(points, knn, options.lfs) : estimate_lfs(points, knn, options.lfs);
+  });
   out.diagnostics.lfs = lfs.diagnostics;
   release(lfs.front_distance);
   // The graph takes the rows only (the reach of a row is recomputed from the points, same bits).

@@ -136,4 +136,28 @@ struct LfsResult {
 /// layer_* option is negative (or an angle not in [0, 90)).
 LfsResult estimate_lfs(const PointView& points, const KnnResult& knn, const LfsOptions& options = {});
 
+namespace detail {
+
+/// estimate_lfs's PCA step, declared here for the tests (not part of the stable API).
+struct SmallestEigenpair {
+  double eigenvalues[3];  ///< ascending
+  double vector[3];       ///< unit eigenvector of eigenvalues[0]
+  bool iterative;         ///< solved by Eigen's iterative SelfAdjointEigenSolver (see below)
+};
+
+/// Eigenvalues of the symmetric matrix [[a00, a01, a02], [a01, a11, a12], [a02, a12, a22]] and a
+/// unit eigenvector of the smallest, in closed form: the trigonometric solution of the
+/// characteristic cubic of the shifted and scaled matrix, then the eigenvector as the best
+/// conditioned cross product of two rows of A - λ0 I. When λ0 is (nearly) repeated, so that no
+/// cross product is well conditioned, or the entries are not finite, the result is that of Eigen's
+/// iterative SelfAdjointEigenSolver instead (iterative = true).
+/// Accuracy where it is not iterative: angle to the exact eigenvector about u / g^2 (u = 2^-53,
+/// g = (λ1 - λ0) / max |λ|: near a double root the cubic's root is only accurate to about u / g);
+/// the smallest eigenvalue to about u max |λ| / g, the other two to about sqrt(u) max |λ| where
+/// they (nearly) coincide.
+SmallestEigenpair smallest_eigenpair(double a00, double a01, double a02, double a11, double a12,
+                                     double a22) noexcept;
+
+}  // namespace detail
+
 }  // namespace lfsrecon

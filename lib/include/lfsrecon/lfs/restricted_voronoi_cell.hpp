@@ -68,18 +68,10 @@ class RestrictedVoronoiCell {
     for (int t = 0; t < 4; ++t) c.line[t] = static_cast<std::uint16_t>(t);
     // make_vertex of the corners (lines t, t+1) evaluates to D = 1, N = (+-h, +-h), P = (1, h, h):
     // every product is +-1, +-h or +-0, each difference has one zero operand, so the four corners
-    // differ only in the signs of N and share one ru. Building corner 0 and copying saves three
-    // square roots and divisions per sample; the values are those make_vertex gives.
-    // (h = 0 or non-finite breaks the precondition and the zero signs: plain construction there.)
-    if (!(half_size > 0 && half_size <= std::numeric_limits<double>::max())) {
-      double up = 0;
-      for (int t = 0; t < 4; ++t) {
-        make_vertex(c.line[t], c.line[(t + 1) % 4], c, t);
-        up = c.ru[t] > up ? c.ru[t] : up;
-      }
-      radius2_upper_ = up * up * (1.0 + 1e-14);
-      return;
-    }
+    // differ only in the signs of N and share one ru. Building corner 0 and mirroring it saves
+    // three square roots and divisions per sample; the values are those make_vertex gives. For an
+    // h outside the precondition (0, negative, inf, NaN) they still are, up to the signs of zeros
+    // and NaNs, which no comparison, product sign or square distinguishes.
     make_vertex(0, 1, c, 0);
     constexpr double sx[4] = {1, -1, -1, 1}, sy[4] = {1, 1, -1, -1};
     for (int t = 1; t < 4; ++t) {
@@ -104,7 +96,9 @@ class RestrictedVoronoiCell {
     // Fast rejection: the line lies farther from s than every vertex (certified bound).
     const double a2 = h.ax * h.ax + h.ay * h.ay;
     if (h.b * h.b > radius2_upper_ * a2 * (1.0 + 1e-12)) return ClipOutcome::unchanged;
-    return size_ <= 64 ? clip_masked(h, k) : clip_general(h, k);
+    int t0 = 0, t1 = 0;
+    const ClipOutcome o = size_ <= 64 ? cut_run<1>(h, t0, t1) : cut_run<2>(h, t0, t1);
+    return o == ClipOutcome::clipped ? rebuild(t0, t1, k) : o;
   }
 
   [[nodiscard]] int size() const noexcept { return size_; }
@@ -140,12 +134,18 @@ class RestrictedVoronoiCell {
 
  private:
   // The polygon as parallel arrays (struct of arrays), so that the side test of a clip runs as one
-  // branch-free loop over contiguous doubles; line[t] is the id of edge t.
+  // branch-free loop over contiguous doubles; line[t] is the id of edge t. Slot size_ is a padding
+  // slot with nx = ny = d = 0, written by every rebuild (reset leaves size 4): the side test reads
+  // vertices in pairs, so for an odd size it reads that slot, where det = 0 sets neither sign bit
+  // (0 > bound and 0 < -bound both fail for any bound >= 0, and for NaN). Its pnx, pny, pd hold
+  // an earlier vertex's values or the zeros of construction. A polygon has at most kMaxCellPlanes
+  // vertices, hence the one extra slot.
+  static constexpr int kSlots = kMaxCellPlanes + 1;
   struct Soa {
-    double nx[kMaxCellPlanes], ny[kMaxCellPlanes], d[kMaxCellPlanes];
-    double pnx[kMaxCellPlanes], pny[kMaxCellPlanes], pd[kMaxCellPlanes];
-    double ru[kMaxCellPlanes];  // certified upper bound on the exact |v|
-    std::uint16_t line[kMaxCellPlanes];
+    double nx[kSlots], ny[kSlots], d[kSlots];
+    double pnx[kSlots], pny[kSlots], pd[kSlots];
+    double ru[kSlots];  // certified upper bound on the exact |v|
+    std::uint16_t line[kSlots];
   };
 
   // Signs of a_k . v - b_k, negated (inside / outside), use the cached N, D:
@@ -154,19 +154,28 @@ class RestrictedVoronoiCell {
   // the same permanent, so 6u * fl(PERM) bounds the error as in detail::det3_value; the exact
   // predicate decides the rare vertex the filter leaves open.
 
-  // Polygons of <= 64 vertices (all but adversarial inputs): the signs as two bit masks, filled two
-  // vertices per SSE2 step, and the cut run found by bit operations instead of scans whose
-  // data-dependent exits were mispredicted about three times per clip. Same decisions as
-  // clip_general: the same filter values, the same exact fallback, the same run and validity test.
-  ClipOutcome clip_masked(const detail::HalfPlane& h, int k) noexcept {
+  // The signs as bit masks of W 64-bit words (bit t = vertex t): W = 1 for polygons of <= 64
+  // vertices (all but adversarial inputs), W = 2 up to kMaxCellPlanes. Filled two vertices per SSE2
+  // step, and the cut run found by bit operations instead of scans whose data-dependent exits were
+  // mispredicted about three times per clip. For W = 1 every word index and cross-word carry below
+  // folds away at compile time.
+  static_assert(kMaxCellPlanes <= 128, "two mask words");
+  // Returns `clipped` with the run to remove (t0 = last kept vertex before it, t1 = its last
+  // vertex) for rebuild, or the final outcome.
+  template <int W>
+  ClipOutcome cut_run(const detail::HalfPlane& h, int& t0, int& t1) noexcept {
     const Soa& c = buf_[cur_];
     const int n = size_;
     const double kb = h.b, kx = h.ax, ky = h.ay;
     const double akb = std::fabs(kb), akx = std::fabs(kx), aky = std::fabs(ky);
-    const std::uint64_t full = n == 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << n) - 1;
-    std::uint64_t in = 0, ou = 0;  // bit t: vertex t strictly inside / strictly outside
+    // Bits of vertices 0 .. n-1 per word; the last word holds vertex n-1 at bit `top`.
+    const int top = n - 1 - 64 * (W - 1);
+    std::uint64_t full[W];
+    for (int w = 0; w + 1 < W; ++w) full[w] = ~std::uint64_t{0};
+    full[W - 1] = top == 63 ? ~std::uint64_t{0} : (std::uint64_t{2} << top) - 1;
+    std::uint64_t in[W] = {}, ou[W] = {};  // strictly inside / strictly outside
 #if defined(__SSE2__)
-    // Reads up to index n (< kMaxCellPlanes): a stale slot only sets bits that `full` clears.
+    // For odd n the last step also reads the zero padding slot n, which sets no bit.
     const __m128d vb = _mm_set1_pd(kb), vx = _mm_set1_pd(kx), vy = _mm_set1_pd(ky);
     const __m128d ab = _mm_set1_pd(akb), ax = _mm_set1_pd(akx), ay = _mm_set1_pd(aky);
     const __m128d six_u = _mm_set1_pd(6.0 * detail::kEps);
@@ -178,79 +187,67 @@ class RestrictedVoronoiCell {
                                                  _mm_mul_pd(ax, _mm_loadu_pd(c.pnx + t))),
                                       _mm_mul_pd(ay, _mm_loadu_pd(c.pny + t)));
       const __m128d bound = _mm_mul_pd(six_u, perm);
-      in |= static_cast<std::uint64_t>(_mm_movemask_pd(_mm_cmpgt_pd(det, bound))) << t;
-      ou |= static_cast<std::uint64_t>(_mm_movemask_pd(_mm_cmplt_pd(det, _mm_xor_pd(bound, _mm_set1_pd(-0.0)))))
-            << t;
+      const int w = W == 1 ? 0 : t >> 6, b = W == 1 ? t : t & 63;  // a pair never straddles words
+      in[w] |= static_cast<std::uint64_t>(_mm_movemask_pd(_mm_cmpgt_pd(det, bound))) << b;
+      ou[w] |= static_cast<std::uint64_t>(_mm_movemask_pd(_mm_cmplt_pd(det, _mm_xor_pd(bound, _mm_set1_pd(-0.0)))))
+               << b;
     }
-    in &= full;
-    ou &= full;
 #else
     for (int t = 0; t < n; ++t) {
       const double det = kb * c.d[t] - (kx * c.nx[t] + ky * c.ny[t]);
       const double bound = 6.0 * detail::kEps * (akb * c.pd[t] + akx * c.pnx[t] + aky * c.pny[t]);
-      in |= static_cast<std::uint64_t>(det > bound) << t;
-      ou |= static_cast<std::uint64_t>(-det > bound) << t;
+      const int w = W == 1 ? 0 : t >> 6, b = W == 1 ? t : t & 63;
+      in[w] |= static_cast<std::uint64_t>(det > bound) << b;
+      ou[w] |= static_cast<std::uint64_t>(-det > bound) << b;
     }
 #endif
-    for (std::uint64_t open = full & ~(in | ou); open != 0; open &= open - 1) {
-      const int t = __builtin_ctzll(open);
-      const int i = c.line[t], j = c.line[t + 1 == n ? 0 : t + 1];
-      const int sg = detail::det3_sign_exact(planes_[i], planes_[j], h);
-      in |= static_cast<std::uint64_t>(sg > 0) << t;
-      ou |= static_cast<std::uint64_t>(sg < 0) << t;
+    // The filter's undecided vertices: exact predicate.
+    for (int w = 0; w < W; ++w)
+      for (std::uint64_t open = full[w] & ~(in[w] | ou[w]); open != 0; open &= open - 1) {
+        const int b = __builtin_ctzll(open), t = 64 * w + b;
+        const int i = c.line[t], j = c.line[t + 1 == n ? 0 : t + 1];
+        const int sg = detail::det3_sign_exact(planes_[i], planes_[j], h);
+        in[w] |= static_cast<std::uint64_t>(sg > 0) << b;
+        ou[w] |= static_cast<std::uint64_t>(sg < 0) << b;
+      }
+    std::uint64_t any_in = 0, any_out = 0;
+    for (int w = 0; w < W; ++w) {
+      any_in |= in[w];
+      any_out |= ou[w];
     }
-    if (ou == 0) return ClipOutcome::unchanged;  // no vertex strictly outside: at most touching
-    if (in == 0) return ClipOutcome::invalid;    // no vertex strictly inside: would leave no area
+    if (any_out == 0) return ClipOutcome::unchanged;  // no vertex strictly outside: at most touching
+    if (any_in == 0) return ClipOutcome::invalid;     // no vertex strictly inside: would leave no area
     // Vertices on the line join the cut (perturbation "new line inwards"): the cut is the run of
-    // vertices not strictly inside, and a convex polygon has exactly one such run.
-    const std::uint64_t cut = full & ~in;
-    const std::uint64_t first = cut & (((in << 1) | (in >> (n - 1))) & full);  // predecessor inside
-    if ((first & (first - 1)) != 0) return ClipOutcome::invalid;
-    const std::uint64_t last = cut & (((in >> 1) | (in << (n - 1))) & full);  // successor inside
-    const int f = __builtin_ctzll(first);
-    return rebuild(f == 0 ? n - 1 : f - 1, __builtin_ctzll(last), k);
+    // vertices not strictly inside, and a convex polygon has exactly one such run. Its first vertex
+    // has an inside predecessor (in rotated up by one, cyclically in n bits), its last an inside
+    // successor (rotated down).
+    std::uint64_t first[W], last[W];
+    bool several = false;
+    for (int w = 0; w < W; ++w) {
+      const std::uint64_t cut = full[w] & ~in[w];
+      const std::uint64_t carry_up = w > 0 ? in[w - 1] >> 63 : in[W - 1] >> top;
+      const std::uint64_t carry_down = w + 1 < W ? in[w + 1] << 63 : in[0] << top;  // beyond n: cut off by full
+      first[w] = cut & (((in[w] << 1) | carry_up) & full[w]);
+      last[w] = cut & (((in[w] >> 1) | carry_down) & full[w]);
+      several |= (first[w] & (first[w] - 1)) != 0;
+      if constexpr (W > 1) several |= w > 0 && first[w] != 0 && first[0] != 0;
+    }
+    if (several) return ClipOutcome::invalid;
+    const int f = lowest_bit<W>(first);
+    t0 = f == 0 ? n - 1 : f - 1;
+    t1 = lowest_bit<W>(last);
+    return ClipOutcome::clipped;
   }
 
-  // Any polygon size: the sign array and cyclic scans.
-  ClipOutcome clip_general(const detail::HalfPlane& h, int k) noexcept {
-    const Soa& c = buf_[cur_];
-    const int n = size_;
-    const double kb = h.b, kx = h.ax, ky = h.ay;
-    const double akb = std::fabs(kb), akx = std::fabs(kx), aky = std::fabs(ky);
-    int sgn[kMaxCellPlanes + 1];
-    int out = 0, undecided = 0;
-    for (int t = 0; t < n; ++t) {
-      const double det = kb * c.d[t] - (kx * c.nx[t] + ky * c.ny[t]);
-      const double bound = 6.0 * detail::kEps * (akb * c.pd[t] + akx * c.pnx[t] + aky * c.pny[t]);
-      const int in = det > bound, ou = -det > bound;
-      sgn[t] = in - ou;
-      out += ou;
-      undecided += 1 - in - ou;
+  /// Index of the lowest set bit of a nonzero W-word mask.
+  template <int W>
+  static int lowest_bit(const std::uint64_t (&m)[W]) noexcept {
+    if constexpr (W == 1) {
+      return __builtin_ctzll(m[0]);
+    } else {
+      static_assert(W == 2);
+      return m[0] != 0 ? __builtin_ctzll(m[0]) : 64 + __builtin_ctzll(m[1]);
     }
-    if (undecided != 0) {
-      for (int t = 0; t < n; ++t)
-        if (sgn[t] == 0) {
-          const int i = c.line[t], j = c.line[t + 1 == n ? 0 : t + 1];
-          sgn[t] = detail::det3_sign_exact(planes_[i], planes_[j], h);
-          out += sgn[t] < 0;
-        }
-    }
-    if (out == 0) return ClipOutcome::unchanged;
-    sgn[n] = sgn[0];  // cyclic successor without a modulo
-    const auto next = [n](int t) noexcept { return t + 1 == n ? 0 : t + 1; };
-    int t0 = -1;  // last strictly-inside vertex before the run of <= 0 signs
-    for (int t = 0; t < n; ++t)
-      if (sgn[t] > 0 && sgn[t + 1] <= 0) {
-        t0 = t;
-        break;
-      }
-    if (t0 < 0) return ClipOutcome::invalid;
-    int t1 = next(t0);  // last vertex of the run
-    while (sgn[t1 + 1] <= 0) t1 = next(t1);
-    // Exact signs of a convex polygon: everything after the run must be strictly inside.
-    for (int t = next(t1); t != t0; t = next(t))
-      if (sgn[t] <= 0) return ClipOutcome::invalid;
-    return rebuild(t0, t1, k);
   }
 
   // Removes vertices t0+1 .. t1 (cyclic) and closes the cycle with line k: the new cycle is
@@ -288,6 +285,7 @@ class RestrictedVoronoiCell {
     make_vertex(static_cast<std::uint16_t>(k), cut_b, o, m);
     up = o.ru[m] > up ? o.ru[m] : up;
     ++m;
+    o.nx[m] = o.ny[m] = o.d[m] = 0.0;  // the padding slot (see Soa)
     cur_ = 1 - cur_;
     size_ = m;
     ++plane_count_;
