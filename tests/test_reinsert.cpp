@@ -241,6 +241,39 @@ TEST(Reinsert, FlipPassMakesAFanDelaunay) {
   EXPECT_TRUE(t.consistent);
 }
 
+// A point inserted into a face of a tetrahedron, off its centre: the first Lawson flip around it
+// makes the edge to the opposite apex, after which the two other edges opposite the point would
+// flip to that same edge - a duplicate edge, three triangles on it. The legalisation answers "is
+// (p, w) an edge already" from p's link (the split's three vertices plus each flipped-in apex,
+// reinsert_points.cpp) instead of rotating around p: both refusals must come from it and the mesh
+// must stay a manifold sphere.
+TEST(Reinsert, FlipToAnEdgeOfTheNewPointsLinkIsRefused) {
+  for (const double depth : {-0.1, 0.0, 0.05}) {
+    mt::Sample s;
+    const Eigen::Vector3d a(1, 1, 1), b(1, -1, -1), c(-1, 1, -1), d(-1, -1, 1);
+    for (const Eigen::Vector3d& v : {a, b, c, d}) s.add(v, v);
+    const Eigen::Vector3d g = (a + b + c) / 3.0;
+    s.add(g + depth * g.normalized() + 0.1 * (a - g), g);
+    std::vector<std::pair<index_t, index_t>> edges;
+    for (index_t i = 0; i < 5; ++i)
+      for (index_t j = i + 1; j < 5; ++j) edges.emplace_back(i, j);
+    const lfsrecon::CsrGraph graph = lfsrecon::make_undirected_csr(5, edges);
+    const std::vector<index_t> owner{0, 1, 2, 3, 0};
+    const std::vector<std::uint32_t> hop{0, 0, 0, 0, 1};
+    lfsrecon::SiteMesh site;
+    site.triangles = {{0, 1, 2}, {0, 3, 1}, {0, 2, 3}, {1, 3, 2}};
+    const auto out = lfsrecon::reinsert_points(s.view(), graph, owner, hop, site);
+    EXPECT_EQ(out.diagnostics.inserted, 1u);
+    EXPECT_EQ(out.diagnostics.flips, 1u);
+    EXPECT_EQ(out.diagnostics.flips_refused_existing, 2u);
+    const mt::Topo t = mt::topo(mt::triangles_of(out.mesh));
+    expect_manifold(t);
+    EXPECT_EQ(t.faces, 6u);
+    EXPECT_EQ(t.euler, 2);
+    EXPECT_TRUE(t.consistent);
+  }
+}
+
 TEST(Reinsert, RejectsBadSizes) {
   const mt::Sample s = mt::planar_disk(0.3, 0.05, 0.0);
   const auto c = mt::site_chain(s, 0.06, 2);

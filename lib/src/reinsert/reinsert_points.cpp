@@ -31,6 +31,17 @@ using Vec3 = Eigen::Vector3d;
 constexpr double kFlipTol = 1e-10;            // cot-sum slack: co-circular quads must not flip back and forth
 constexpr std::size_t kSearchTriangles = 96;  // fallback search: triangles around the walk's start
 
+// Eigen's cross() of two difference expressions was an out-of-line call at every use (5% of the
+// stage's instructions, callgrind); these are its products and differences in its order, inline,
+// so the bits are the same (-ffp-contract=off: no fused multiply-adds either way).
+inline Vec3 cross3(const Vec3& a, const Vec3& b) {
+  return Vec3(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
+}
+// (k + 1) % 3 and (k + 2) % 3 for a slot k in 0..2 without the signed modulo (a multiply and
+// shifts per use on the flip and walk paths).
+constexpr int next3(int k) { return k == 2 ? 0 : k + 1; }
+constexpr int prev3(int k) { return k == 0 ? 2 : k - 1; }
+
 // Triangle mesh with edge adjacency (adj[t][k] = triangle across edge (T[t][k], T[t][k+1])) and one
 // incident triangle per vertex. Orientation-free navigation (finds edges by vertex sets), so a
 // non-orientable mesh is handled; flips refuse seam edges.
@@ -173,11 +184,15 @@ class FlipMesh {
 
   static int slot_of_vertex(const Triangle& t, index_t v) { return t[0] == v ? 0 : t[1] == v ? 1 : t[2] == v ? 2 : -1; }
   // Slot of undirected edge {a,b} in triangle t, or -1.
+  // (The first matching slot, as a loop over k would give; unrolled and branch-light: this was
+  // the stage's most executed line.)
   int slot_of_edge(index_t t, index_t a, index_t b) const {
-    for (int k = 0; k < 3; ++k) {
-      const index_t x = T[t][k], y = T[t][(k + 1) % 3];
-      if ((x == a && y == b) || (x == b && y == a)) return k;
-    }
+    const Triangle& tr = T[t];
+    const bool a0 = tr[0] == a, a1 = tr[1] == a, a2 = tr[2] == a;
+    const bool b0 = tr[0] == b, b1 = tr[1] == b, b2 = tr[2] == b;
+    if ((a0 & b1) | (b0 & a1)) return 0;
+    if ((a1 & b2) | (b1 & a2)) return 1;
+    if ((a2 & b0) | (b2 & a0)) return 2;
     return -1;
   }
   void relink(index_t u, index_t a, index_t b, index_t from, index_t to) {
@@ -187,29 +202,33 @@ class FlipMesh {
   }
   Vec3 normal(index_t t) const {
     const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
-    return (b - a).cross(c - a);
+    return cross3(b - a, c - a);
   }
 
   // True if a and b are joined by an edge: rotate around a through its fan (both directions).
   bool has_edge(index_t a, index_t b) const {
     const index_t t0 = vt[a];
     if (t0 == invalid_index) return false;
+    const int ka0 = slot_of_vertex(T[t0], a);
     for (int dir = 0; dir < 2; ++dir) {
       index_t t = t0;
       // Leave t0 through the edge (a, T[t0][k+1]) for dir 0 and (a, T[t0][k+2]) for dir 1.
-      int ka = slot_of_vertex(T[t], a);
-      index_t q = T[t][(ka + 1 + dir) % 3];
+      int k = ka0;
+      index_t q = T[t][dir == 0 ? next3(ka0) : prev3(ka0)];
       for (std::size_t guard = 0; guard < 4096; ++guard) {
-        const int k = slot_of_vertex(T[t], a);
-        if (T[t][(k + 1) % 3] == b || T[t][(k + 2) % 3] == b) return true;
-        const int e = slot_of_edge(t, a, q);
+        // The edges of t at a are slot k = (a, n1) and slot k - 1 = (n2, a): the edge (a, q)
+        // to leave by is one of them (slot_of_edge without the search).
+        const index_t n1 = T[t][next3(k)], n2 = T[t][prev3(k)];
+        if (n1 == b || n2 == b) return true;
+        const int e = q == n1 ? k : prev3(k);
         const index_t u = A[t][e];
         if (u == invalid_index) break;
         if (u == t0) return false;  // closed fan fully visited
         const int ku = slot_of_vertex(T[u], a);
-        const index_t r1 = T[u][(ku + 1) % 3], r2 = T[u][(ku + 2) % 3];
+        const index_t r1 = T[u][next3(ku)], r2 = T[u][prev3(ku)];
         q = r1 == q ? r2 : r1;
         t = u;
+        k = ku;
       }
     }
     return false;
@@ -217,7 +236,7 @@ class FlipMesh {
 
   // cot of the angle between e1 and e2 given their dot product dt (+-1e300 when they are parallel).
   static double cot(const Vec3& e1, const Vec3& e2, double dt) {
-    const double c = e1.cross(e2).norm();
+    const double c = cross3(e1, e2).norm();
     if (!(c > 0)) return dt < 0 ? -1e300 : 1e300;
     return dt / c;
   }
@@ -245,17 +264,36 @@ class FlipMesh {
   // there because along a curved boundary the quads are slivers whose normals say nothing. (The
   // PCA test everywhere refuses good flips of the large quads of a coarse curved mesh: torus
   // mesh -> surface error 0.05 -> 0.96 spacing; measured.)
+  // n.dot(m) > 1e-10 |n| |m| (l = |n|), tested without square roots: then n also makes a
+  // positive product with m's normalisation plus any other such unit vector, whatever the
+  // rounding (its error is ~1e-15 |n|), so the normalisations need not be computed.
+  static bool clearly_positive(const Vec3& n, double l, const Vec3& m) {
+    const double d = n.dot(m);
+    return d > 0 && d * d > 1e-20 * (l * l) * m.squaredNorm();
+  }
+  // The old-normals test: n1, n2 within fold_cos of each other and both on the side of the sum of
+  // the old triangles' unit normals. Where both make a clear positive product with both old
+  // normals (nearly every flip of a good mesh) the sum's sign is known and its two square roots
+  // and six divisions are skipped; else it is computed as before.
+  bool old_normals_ok(const Vec3& n1, const Vec3& n2, double l1, double l2, index_t t, index_t u) const {
+    if (!(n1.dot(n2) >= opt_.fold_cos * l1 * l2)) return false;
+    const Vec3 nt = normal(t), nu = normal(u);
+    if (clearly_positive(n1, l1, nt) && clearly_positive(n1, l1, nu) && clearly_positive(n2, l2, nt) &&
+        clearly_positive(n2, l2, nu))
+      return true;
+    const Vec3 n_old = nt.normalized() + nu.normalized();
+    return n1.dot(n_old) > 0 && n2.dot(n_old) > 0;
+  }
   bool flip_keeps_sheet(index_t x, index_t y, index_t p, index_t w, index_t t, index_t u) const {
-    const Vec3 n1 = (P[x] - P[p]).cross(P[w] - P[p]);  // (p, x, w)
-    const Vec3 n2 = (P[y] - P[w]).cross(P[p] - P[w]);  // (w, y, p)
+    const Vec3 n1 = cross3(P[x] - P[p], P[w] - P[p]);  // (p, x, w)
+    const Vec3 n2 = cross3(P[y] - P[w], P[p] - P[w]);  // (w, y, p)
     const double l1 = n1.norm(), l2 = n2.norm();
     if (!(l1 > 0 && l2 > 0)) return false;
-    const Vec3 n_old = normal(t).normalized() + normal(u).normalized();
-    const bool old_ok = n1.dot(n2) >= opt_.fold_cos * l1 * l2 && n1.dot(n_old) > 0 && n2.dot(n_old) > 0;
-    if (!has_pca()) return old_ok;
+    // The old-normals test decides unless the PCA test below does (next to the boundary).
+    if (!has_pca()) return old_normals_ok(n1, n2, l1, l2, t, u);
     bool near_boundary = false;
     for (int e = 0; e < 3; ++e) near_boundary = near_boundary || A[t][e] == invalid_index || A[u][e] == invalid_index;
-    if (!near_boundary) return old_ok;
+    if (!near_boundary) return old_normals_ok(n1, n2, l1, l2, t, u);
     if (n1.dot(n2) <= 0) return false;
     constexpr double kSheetCos = 0.5;
     Vec3 n = pca(x);
@@ -279,7 +317,7 @@ class FlipMesh {
       border_edges.emplace_back(t, k);
       return false;
     }
-    const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
+    const index_t x = T[t][k], y = T[t][next3(k)], p = T[t][prev3(k)];
     int ku = slot_of_edge(u, x, y);
     if (ku < 0) return false;
     if (T[u][ku] == x) {
@@ -291,7 +329,7 @@ class FlipMesh {
       ++d.seam_moves;
       ku = slot_of_edge(u, x, y);
     }
-    const index_t w = T[u][(ku + 2) % 3];
+    const index_t w = T[u][prev3(ku)];
     if (w == p) return false;
     if (!fails_delaunay(p, x, y, w)) return false;
     if (d.flips >= flip_cap) {
@@ -302,11 +340,12 @@ class FlipMesh {
       ++d.flips_refused_fold;
       return false;
     }
-    if (has_edge(p, w)) {
+    if (p == legal_p ? link_has(p, w) : has_edge(p, w)) {
       ++d.flips_refused_existing;
       return false;
     }
     apply_flip(t, k, u, ku);
+    if (p == link_of) link_.push_back(w);
     ++d.flips;
     u_out = u;
     return true;
@@ -315,9 +354,9 @@ class FlipMesh {
   // Replaces (x, y) of t = (x, y, p) | u = (y, x, w) (edge slots k in t, ku in u, opposite
   // directions) by (p, w): t becomes (p, x, w), u becomes (w, y, p); adjacency and vt follow.
   void apply_flip(index_t t, int k, index_t u, int ku) {
-    const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3], w = T[u][(ku + 2) % 3];
-    const index_t a_yp = A[t][(k + 1) % 3], a_px = A[t][(k + 2) % 3];
-    const index_t a_xw = A[u][(ku + 1) % 3], a_wy = A[u][(ku + 2) % 3];
+    const index_t x = T[t][k], y = T[t][next3(k)], p = T[t][prev3(k)], w = T[u][prev3(ku)];
+    const index_t a_yp = A[t][next3(k)], a_px = A[t][prev3(k)];
+    const index_t a_xw = A[u][next3(ku)], a_wy = A[u][prev3(ku)];
     T[t] = {p, x, w};
     A[t] = {a_px, a_xw, u};
     T[u] = {w, y, p};
@@ -346,14 +385,73 @@ class FlipMesh {
       if (t != invalid_index) t = new_id[t];
   }
 
+  // has_edge(p, w) for the vertex p being legalised, from p's link. Its flips replace edges
+  // opposite p (neither end is p) and add the apex w across them to p's link, and p's star is one
+  // fan from its insertion on (the split's three or four triangles, an attachment's triangle and
+  // its ears), which has_edge's rotation covers whole - so the link, once known, only grows by
+  // those w, and the answer is has_edge's. (The rotation for every flip was 12% of the stage's
+  // instructions.) A split_triangle sets the link; otherwise the first query collects it by the
+  // same rotation. Larger stars than has_edge's guard allows fall back to it.
+  std::vector<index_t> link_;
+  index_t link_of = invalid_index;  // vertex whose whole link link_ holds
+  index_t legal_p = invalid_index;  // vertex legalize() is working on
+  bool link_has(index_t p, index_t w) {
+    if (link_of != p && !collect_link(p)) return has_edge(p, w);
+    return std::find(link_.begin(), link_.end(), w) != link_.end();
+  }
+  // link_ = the link of a by has_edge's rotation (duplicates kept); false (link_ unset) where the
+  // rotation would not end within its guard.
+  bool collect_link(index_t a) {
+    link_.clear();
+    link_of = invalid_index;
+    const index_t t0 = vt[a];
+    if (t0 == invalid_index) return false;
+    const int ka0 = slot_of_vertex(T[t0], a);
+    for (int dir = 0; dir < 2; ++dir) {
+      index_t t = t0;
+      int k = ka0;
+      index_t q = T[t][dir == 0 ? next3(ka0) : prev3(ka0)];
+      bool ended = false;
+      for (std::size_t guard = 0; guard < 4096 && !ended; ++guard) {
+        const index_t n1 = T[t][next3(k)], n2 = T[t][prev3(k)];
+        link_.push_back(n1);
+        link_.push_back(n2);
+        const int e = q == n1 ? k : prev3(k);
+        const index_t u = A[t][e];
+        if (u == invalid_index) {
+          ended = true;
+          break;
+        }
+        if (u == t0) {  // closed fan: all of it seen
+          link_of = a;
+          return true;
+        }
+        const int ku = slot_of_vertex(T[u], a);
+        const index_t r1 = T[u][next3(ku)], r2 = T[u][prev3(ku)];
+        q = r1 == q ? r2 : r1;
+        t = u;
+        k = ku;
+      }
+      if (!ended) return false;
+    }
+    link_of = a;
+    return true;
+  }
+
   // Lawson legalisation around the new vertex p: stack of triangles whose edge opposite p is checked.
   void legalize(index_t p, std::vector<index_t>& stack) {
+    legal_p = p;
+    legalize_loop(p, stack);
+    legal_p = invalid_index;
+    link_of = invalid_index;
+  }
+  void legalize_loop(index_t p, std::vector<index_t>& stack) {
     while (!stack.empty()) {
       const index_t t = stack.back();
       stack.pop_back();
       const int kp = slot_of_vertex(T[t], p);
       if (kp < 0) continue;
-      const int k = (kp + 1) % 3;  // edge opposite p
+      const int k = next3(kp);  // edge opposite p
       index_t u = invalid_index;
       if (try_flip(t, k, u)) {
         stack.push_back(t);
@@ -387,10 +485,10 @@ class FlipMesh {
   void global_pass() {
     std::vector<std::pair<index_t, int>> queue = interior_edges_where([&](index_t t, int k) {
       const index_t u = A[t][k];
-      const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
+      const index_t x = T[t][k], y = T[t][next3(k)], p = T[t][prev3(k)];
       const int ku = slot_of_edge(u, x, y);
       if (ku < 0 || T[u][ku] == x) return true;
-      const index_t w = T[u][(ku + 2) % 3];
+      const index_t w = T[u][prev3(ku)];
       return w == p || fails_delaunay(p, x, y, w);
     });
     std::reverse(queue.begin(), queue.end());  // pop_back takes the lowest triangle first
@@ -735,6 +833,8 @@ class FlipMesh {
     vt[c] = t1;
     vt[p] = t;
     stack.insert(stack.end(), {t, t1, t2});
+    link_.assign({a, b, c});  // p's star: the three triangles (see link_has)
+    link_of = p;
     ++d.triangle_splits;
   }
 
@@ -955,15 +1055,22 @@ class FlipMesh {
     for (std::size_t step = 0; step < opt_.max_walk; ++step) {
       if (!own(t)) return Located::foreign;
       const Vec3 &a = P[T[t][0]], &b = P[T[t][1]], &c = P[T[t][2]];
-      const Vec3 nrm = (b - a).cross(c - a);
+      const Vec3 nrm = cross3(b - a, c - a);
       const double n2 = nrm.squaredNorm();
       if (!(n2 > 0)) return Located::failed;
-      bary[0] = (c - b).cross(p - b).dot(nrm) / n2;
-      bary[1] = (a - c).cross(p - c).dot(nrm) / n2;
+      bary[0] = cross3(c - b, p - b).dot(nrm) / n2;
+      bary[1] = cross3(a - c, p - c).dot(nrm) / n2;
       bary[2] = 1.0 - bary[0] - bary[1];
       // Edge opposite vertex i is slot (i + 1) % 3.
+      // The vertices by increasing coordinate: the steps of std::sort's insertion sort on three
+      // (stable, strict <: equal coordinates keep the index order), written out.
       int order[3] = {0, 1, 2};
-      std::sort(order, order + 3, [&](int i, int j) { return bary[i] < bary[j]; });
+      if (bary[1] < bary[0]) std::swap(order[0], order[1]);
+      if (bary[2] < bary[order[0]]) {
+        order[2] = order[1], order[1] = order[0], order[0] = 2;
+      } else if (bary[2] < bary[order[1]]) {
+        order[2] = order[1], order[1] = 2;
+      }
       if (bary[order[0]] >= -opt_.on_edge_tolerance) {
         t_out = t;
         return Located::inside;
