@@ -126,6 +126,33 @@ void expect_identical(const PointCloud& a, const ReadResult& r) {
   EXPECT_TRUE(r.non_finite.empty());
 }
 
+// Runs write() in a forked child whose file size limit is 64 KiB (SIGXFSZ ignored, so a write past
+// it fails with EFBIG). The child's exit code: 0 when write() threw Error(io) whose message names
+// `named` (any Error(io) when `named` is empty), 2 when it did not throw, 3 for any other exception;
+// -1 when the fork failed or the child did not exit normally.
+template <typename Write>
+int exit_code_under_64k_file_limit(const Write& write, const std::string& named) {
+  const pid_t pid = fork();
+  if (pid < 0) return -1;
+  if (pid == 0) {
+    signal(SIGXFSZ, SIG_IGN);
+    rlimit lim{65536, 65536};
+    setrlimit(RLIMIT_FSIZE, &lim);
+    int code = 2;
+    try {
+      write();
+    } catch (const Error& e) {
+      code = e.code() == ErrorCode::io && std::string(e.what()).find(named) != std::string::npos ? 0 : 3;
+    } catch (...) {
+      code = 3;
+    }
+    _exit(code);
+  }
+  int status = 0;
+  if (waitpid(pid, &status, 0) != pid || !WIFEXITED(status)) return -1;
+  return WEXITSTATUS(status);
+}
+
 }  // namespace
 
 TEST(PlyWrite, BinaryAndAsciiRoundTripsAreBitIdentical) {
@@ -263,26 +290,7 @@ TEST(AtomicWrite, WriteErrorMidwayLeavesTheTargetUntouched) {
   spit(target, "precious");
   const PointCloud c = awkward_cloud(20000, true);
   for (PlyEncoding enc : {PlyEncoding::binary_little_endian, PlyEncoding::ascii}) {
-    const pid_t pid = fork();
-    ASSERT_GE(pid, 0);
-    if (pid == 0) {
-      signal(SIGXFSZ, SIG_IGN);
-      rlimit lim{65536, 65536};
-      setrlimit(RLIMIT_FSIZE, &lim);
-      int code = 2;
-      try {
-        write_point_cloud_ply(target, c, enc);
-      } catch (const Error& e) {
-        code = e.code() == ErrorCode::io && std::string(e.what()).find(target) != std::string::npos ? 0 : 3;
-      } catch (...) {
-        code = 3;
-      }
-      _exit(code);
-    }
-    int status = 0;
-    ASSERT_EQ(waitpid(pid, &status, 0), pid);
-    ASSERT_TRUE(WIFEXITED(status));
-    EXPECT_EQ(WEXITSTATUS(status), 0);
+    EXPECT_EQ(exit_code_under_64k_file_limit([&] { write_point_cloud_ply(target, c, enc); }, target), 0);
     EXPECT_EQ(slurp(target), "precious");
     EXPECT_EQ(dir_entries(dir), std::vector<std::string>{"big.ply"});
   }
@@ -292,24 +300,7 @@ TEST(AtomicWrite, WriteErrorMidwayLeavesTheTargetUntouched) {
   for (const char* ext : {"ply", "off", "obj"}) {
     const std::string mt = dir + "/m." + ext;
     spit(mt, "precious mesh");
-    const pid_t pid = fork();
-    ASSERT_GE(pid, 0);
-    if (pid == 0) {
-      signal(SIGXFSZ, SIG_IGN);
-      rlimit lim{65536, 65536};
-      setrlimit(RLIMIT_FSIZE, &lim);
-      int code = 2;
-      try {
-        write_mesh(mt, m);
-      } catch (const Error& e) {
-        code = e.code() == ErrorCode::io ? 0 : 3;
-      }
-      _exit(code);
-    }
-    int status = 0;
-    ASSERT_EQ(waitpid(pid, &status, 0), pid);
-    ASSERT_TRUE(WIFEXITED(status));
-    EXPECT_EQ(WEXITSTATUS(status), 0) << ext;
+    EXPECT_EQ(exit_code_under_64k_file_limit([&] { write_mesh(mt, m); }, ""), 0) << ext;
     EXPECT_EQ(slurp(mt), "precious mesh");
     ::unlink(mt.c_str());
   }
@@ -474,27 +465,16 @@ TEST(AtomicWrite, NewTargetBeyondTheFileSizeLimitFailsAndLeavesNothing) {
   const PointCloud c = awkward_cloud(20000, true);
   for (int variant = 0; variant < 2; ++variant) {
     const std::string target = dir + (variant == 0 ? "/new.ply" : "/new.bin");
-    const pid_t pid = fork();
-    ASSERT_GE(pid, 0);
-    if (pid == 0) {
-      signal(SIGXFSZ, SIG_IGN);
-      rlimit lim{65536, 65536};
-      setrlimit(RLIMIT_FSIZE, &lim);
-      int code = 2;
-      try {
-        if (variant == 0) write_point_cloud_ply(target, c);
-        else write_file_atomically(target, [](AtomicFileWriter& out) { out.write(std::string(300000, 'z')); });
-      } catch (const Error& e) {
-        code = e.code() == ErrorCode::io && std::string(e.what()).find(target) != std::string::npos ? 0 : 3;
-      } catch (...) {
-        code = 3;
-      }
-      _exit(code);
-    }
-    int status = 0;
-    ASSERT_EQ(waitpid(pid, &status, 0), pid);
-    ASSERT_TRUE(WIFEXITED(status));
-    EXPECT_EQ(WEXITSTATUS(status), 0) << target;
+    EXPECT_EQ(exit_code_under_64k_file_limit(
+                  [&] {
+                    if (variant == 0)
+                      write_point_cloud_ply(target, c);
+                    else
+                      write_file_atomically(target, [](AtomicFileWriter& out) { out.write(std::string(300000, 'z')); });
+                  },
+                  target),
+              0)
+        << target;
     EXPECT_TRUE(dir_entries(dir).empty());
   }
 }
