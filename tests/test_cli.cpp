@@ -299,6 +299,9 @@ TEST(Cli, ReportHasPerStageMemoryAndTheCountsOfEveryStage) {
   EXPECT_GT(d["faces"]["consensus_triangles"].get<std::size_t>(), 0u);
   EXPECT_EQ(d["reinsert"]["inserted"].get<std::size_t>() + d["sites"].get<std::size_t>() + d["unused_points"].get<std::size_t>(),
             2000u);
+  // Long sides (triangles bridging the sample) are counted, and rare on a clean disk.
+  ASSERT_TRUE(d.contains("long_sides") && d["long_sides"].is_number_unsigned()) << d.dump();
+  EXPECT_LE(50 * d["long_sides"].get<std::size_t>(), 3 * j["triangles"].get<std::size_t>());
   EXPECT_EQ(j["output"], path("counts.ply"));
   // A clean disk: the warnings list is there, and empty.
   ASSERT_TRUE(j.contains("warnings") && j["warnings"].is_array()) << j.dump();

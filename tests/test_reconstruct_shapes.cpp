@@ -85,6 +85,8 @@ TEST_P(BlueNoise, ExactTopologyManifoldAllPointsUsed) {
   expect_topology(r);
   // The sites at the default 3 hops suffice for every fixture: adaptive_hops does not fire.
   EXPECT_EQ(r.rec.diagnostics.hops_used, 3u);
+  // Sides that are no graph edge stay rare (measured <= 0.2%; refinement starts at 2%).
+  EXPECT_LE(200 * r.rec.diagnostics.long_sides, 3 * r.rec.mesh.triangle_count());
   // Holes of more than a few spacings would show here even where the 1-spacing bound is missed.
   ASSERT_TRUE(r.eval.surface_to_mesh.has_value());
   EXPECT_LE(r.eval.surface_to_mesh->max, 2.0);

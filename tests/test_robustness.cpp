@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <numbers>
 #include <set>
 #include <string>
@@ -511,6 +512,73 @@ TEST(Robustness, DensityVarying1000To1) {
   expect_valid(x, p.view());
   expect_topology(x, 1, 1, true);
   EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size()));
+}
+
+// The vertices of an icosahedron subdivided `levels` times, on the unit sphere (12, 42, 162, ...
+// points); `max_edge`: the longest edge of that subdivision.
+Pts icosphere(int levels, double& max_edge) {
+  const double g = (1 + std::sqrt(5.0)) / 2;
+  std::vector<Vec3> v = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
+                         {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
+  for (Vec3& x : v) x.normalize();
+  std::vector<std::array<int, 3>> f = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+                                       {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8},
+                                       {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+  for (int l = 0; l < levels; ++l) {
+    std::map<std::pair<int, int>, int> mid;
+    auto midpoint = [&](int a, int b) {
+      const auto key = std::minmax(a, b);
+      auto [it, fresh] = mid.try_emplace({key.first, key.second}, static_cast<int>(v.size()));
+      if (fresh) v.push_back((v[static_cast<std::size_t>(a)] + v[static_cast<std::size_t>(b)]).normalized());
+      return it->second;
+    };
+    std::vector<std::array<int, 3>> next;
+    for (const auto& t : f) {
+      const int ab = midpoint(t[0], t[1]), bc = midpoint(t[1], t[2]), ca = midpoint(t[2], t[0]);
+      next.insert(next.end(), {{t[0], ab, ca}, {t[1], bc, ab}, {t[2], ca, bc}, {ab, bc, ca}});
+    }
+    f = std::move(next);
+  }
+  max_edge = 0;
+  for (const auto& t : f)
+    for (int c = 0; c < 3; ++c)
+      max_edge = std::max(max_edge, (v[static_cast<std::size_t>(t[c])] - v[static_cast<std::size_t>(t[(c + 1) % 3])]).norm());
+  Pts p;
+  for (const Vec3& x : v) p.add(x);
+  return p;
+}
+
+// A sample too sparse for the default 3 hops: 162 points on a sphere (spacing ~0.3 radii) give 9
+// sites, whose closed site mesh passes the faces stage's checks but left the reinsertion with
+// triangles through the ball (sides up to 0.99 diameters; measured 2026-12-21: 28% of the sides no
+// graph edge, mesh -> source 2.9 spacings, chi 2, no warning). The final mesh's off-graph sides
+// make the reconstruction refine the subsample down to 1 hop, where the mesh is the icosphere's own
+// triangulation; without that refinement the result is still warned of.
+TEST(Robustness, SparseIcosphereRefinesTheSubsampleInsteadOfBridgingTheBall) {
+  double max_edge = 0;
+  const Pts p = icosphere(2, max_edge);
+  ASSERT_EQ(p.size(), 162u);
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 2, 0, true);
+  EXPECT_EQ(x.used_count, p.size());
+  EXPECT_EQ(x.r.diagnostics.hops_used, 1u) << describe(x);
+  EXPECT_EQ(x.r.diagnostics.long_sides, 0u) << describe(x);
+  double longest = 0;
+  for (std::size_t t = 0; t < x.r.mesh.triangle_count(); ++t)
+    for (std::size_t c = 0; c < 3; ++c)
+      longest = std::max(longest, (p.p(x.r.mesh.triangles[3 * t + c]) - p.p(x.r.mesh.triangles[3 * t + (c + 1) % 3])).norm());
+  EXPECT_LE(longest, 1.01 * max_edge) << "a triangle bridges the sample";
+  EXPECT_TRUE(x.r.warnings.empty()) << x.r.warnings.front();
+
+  lfsrecon::ReconstructOptions fixed;
+  fixed.adaptive_hops = false;
+  const Outcome y = run(p, fixed);
+  expect_valid(y, p.view());
+  EXPECT_GT(50 * y.r.diagnostics.long_sides, 3 * y.r.mesh.triangle_count()) << describe(y);
+  bool warned = false;
+  for (const std::string& w : y.r.warnings) warned = warned || w.find("diagnostics long_sides") != std::string::npos;
+  EXPECT_TRUE(warned);
 }
 
 // Radial noise uniform in [-a, a] spacings (a = 0.25, 0.5) on a sphere.

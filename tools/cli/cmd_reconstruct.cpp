@@ -111,6 +111,7 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
       {"sites", d.sites},
       {"site_triangles", d.site_triangles},
       {"hops_used", d.hops_used},
+      {"long_sides", d.long_sides},
       {"duplicates", d.duplicates},
       {"outliers", d.outliers},
       {"clean", {{"exact_duplicates", d.clean.exact_duplicates}, {"near_duplicates", d.clean.near_duplicates},

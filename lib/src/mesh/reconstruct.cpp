@@ -10,11 +10,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
 #include <span>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/task_group.h>
 
 #include "lfsrecon/clean/clean_points.hpp"
@@ -74,6 +76,26 @@ class StageRunner {
   std::vector<StageTime>& times_;
   double done_ = 0;
 };
+
+// Triangle sides (u, v) of `triangles` (3 indices each) longer than c max(φ(u), φ(v)): no
+// neighbourhood-graph edge under the paper's rule (a NaN φ counts as 0, as in the graph). An edge
+// in two triangles counts twice. O(t) for t triangles, parallel; reads the points and φ only (a
+// binary search in the graph's rows instead added 0.3-0.4 s to a loaded 1e6-point run, this ~0.1).
+std::size_t long_sides(const PointView& points, std::span<const double> phi, double c, std::span<const index_t> triangles) {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, triangles.size() / 3, 4096), std::size_t{0},
+      [&](const tbb::blocked_range<std::size_t>& r, std::size_t count) {
+        for (std::size_t t = r.begin(); t != r.end(); ++t)
+          for (std::size_t k = 0; k < 3; ++k) {
+            const index_t u = triangles[3 * t + k], v = triangles[3 * t + (k + 1) % 3];
+            const double pu = std::isnan(phi[u]) ? 0.0 : phi[u], pv = std::isnan(phi[v]) ? 0.0 : phi[v];
+            const double reach = c * std::max(pu, pv);
+            count += (points.point(u) - points.point(v)).squaredNorm() > reach * reach ? 1 : 0;
+          }
+        return count;
+      },
+      std::plus<>());
+}
 
 // Frees a vector's storage now (clear() keeps the capacity).
 template <typename T>
@@ -183,7 +205,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     out.excluded.resize(n_in);
     for (std::size_t i = 0; i < n_in; ++i) out.excluded[i] = static_cast<index_t>(i);
     out.diagnostics.unused = n_in;
-    out.warnings = result_warnings(out.diagnostics, n_in);
+    out.warnings = result_warnings(out.diagnostics, n_in, out.mesh.triangle_count());
     runner.report("done", 1.0);
     return out;
   };
@@ -270,10 +292,11 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   hop_options.priorities = priorities;
   GraphVoronoiOptions voronoi_options;
   voronoi_options.priorities = priorities;
-  // Steps 3-6; repeated with one hop less while the faces stage reports the sites too sparse for
+  // Steps 3-7; repeated with one hop less while the faces stage reports the sites too sparse for
   // the surface somewhere: open loops without boundary evidence, or sites no umbrella took (the
-  // bunny's ears and the kitten's handle at 3 hops; never on the fixtures, where both are 0).
-  // A repeat frees the previous round's results before it builds new ones.
+  // bunny's ears and the kitten's handle at 3 hops; never on the fixtures, where both are 0), or
+  // while the final mesh has many sides that are no graph edge (below). A repeat frees the
+  // previous round's results before it builds new ones.
   SubsampleResult subsample;
   GraphVoronoi voronoi;
   SiteAdjacency adjacency;
@@ -295,6 +318,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
       }
     }
   } wait_on_exit{side};
+  ReconstructedMesh mesh;
   for (unsigned hops = options.hops;; --hops) {
     hop_options.hops = hops;
     out.diagnostics.hops_used = hops;
@@ -302,6 +326,12 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     voronoi = GraphVoronoi{};
     adjacency = SiteAdjacency{};
     site_mesh = SiteMesh{};
+    mesh = ReconstructedMesh{};
+    if (priorities.empty()) {  // a repeat after a reinsertion, which runs without them (memory)
+      priorities = coordinate_priorities(points, options.seed);
+      hop_options.priorities = priorities;
+      voronoi_options.priorities = priorities;
+    }
     subsample = runner.run(3, [&] { return hop_stable_subsample(graph.graph, hop_options); });
     voronoi = runner.run(4, [&] { return graph_voronoi(graph.graph, subsample.sites, points, voronoi_options); });
     side.run([&] {  // the order's key is the seed-0 priorities: reused when they are those
@@ -311,27 +341,39 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     adjacency = runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
     site_mesh = runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
     const SiteFacesDiagnostics& fd = site_mesh.diagnostics;
-    if (!options.adaptive_hops || hops <= 1 || (fd.interior_loops == 0 && fd.sites_absorbed == 0)) break;
-    side.wait();
+    const bool may_refine = options.adaptive_hops && hops > 1;
+    if (may_refine && (fd.interior_loops > 0 || fd.sites_absorbed > 0)) {
+      side.wait();
+      continue;
+    }
+    out.diagnostics.subsample = subsample.diagnostics;
+    out.diagnostics.sites = subsample.sites.size();
+    out.diagnostics.voronoi = voronoi.diagnostics;
+    out.diagnostics.adjacency = adjacency.diagnostics;
+    out.diagnostics.faces = site_mesh.diagnostics;
+    out.diagnostics.site_triangles = site_mesh.triangles.size();
+    // Reinsertion reads the graph, the Voronoi regions, the site mesh, normals and flags only; the
+    // priorities (8 bytes per point at the pipeline's memory peak) are made again for a repeat.
+    subsample = SubsampleResult{};
+    adjacency = SiteAdjacency{};
+    hop_options.priorities = {};
+    voronoi_options.priorities = {};
+    release(priorities);
+    mesh = runner.run(7, [&] {
+      side.wait();
+      return detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
+                                              lfs.normals, lfs.is_boundary, std::move(order), false);
+    });
+    // A site mesh too coarse for the surface (sites a large fraction of the curvature radius apart:
+    // a 162-point icosphere at 3 hops has 9 sites) passes the faces stage's checks but leaves the
+    // reinsertion with triangles that cut through the solid: their sides are far longer than any
+    // graph edge (|uv| > c max(φ(u), φ(v))). Measured share of such sides: <= 0.2% on the 27 fixture
+    // meshes (9 shapes, blue-noise, uniform and adaptive samples), 0.07-0.1% on the bunny and
+    // kitten; the icosphere 28% at 3 hops, 26% at 2, 0 at 1 (its exact triangulation). Above 2%,
+    // a finer subsample is tried, down to 1 hop; the last mesh is kept.
+    out.diagnostics.long_sides = long_sides(points, lfs.phi, options.graph.c, mesh.mesh.triangles);
+    if (!may_refine || 50 * out.diagnostics.long_sides <= mesh.mesh.triangles.size()) break;
   }
-  out.diagnostics.subsample = subsample.diagnostics;
-  out.diagnostics.sites = subsample.sites.size();
-  out.diagnostics.voronoi = voronoi.diagnostics;
-  out.diagnostics.adjacency = adjacency.diagnostics;
-  out.diagnostics.faces = site_mesh.diagnostics;
-  out.diagnostics.site_triangles = site_mesh.triangles.size();
-  // Reinsertion reads the graph, the Voronoi regions, the site mesh, normals and flags only.
-  subsample = SubsampleResult{};
-  adjacency = SiteAdjacency{};
-  hop_options.priorities = {};
-  voronoi_options.priorities = {};
-  release(priorities);
-
-  ReconstructedMesh mesh = runner.run(7, [&] {
-    side.wait();
-    return detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
-                                            lfs.normals, lfs.is_boundary, std::move(order), false);
-  });
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
   graph = NeighbourhoodGraph{};
@@ -388,7 +430,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   std::sort(out.excluded.begin(), out.excluded.end());
   if (scale_exp != 0)
     for (double& p : out.phi) p = std::ldexp(p, scale_exp);
-  out.warnings = result_warnings(out.diagnostics, n_in);
+  out.warnings = result_warnings(out.diagnostics, n_in, out.mesh.triangle_count());
   runner.report("done", 1.0);
   return out;
 }
@@ -412,7 +454,7 @@ Reconstruction reconstruct(std::vector<double>&& xyz, const ReconstructOptions& 
   }
 }
 
-std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::size_t input_points) {
+std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::size_t input_points, std::size_t triangles) {
   std::vector<std::string> w;
   const SiteFacesDiagnostics& f = d.faces;
   // unused counts every input point that is no vertex of the mesh; merged duplicates lie on a
@@ -439,6 +481,15 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
   if (input_points > 0 && 10 * d.duplicates > input_points) {
     w.push_back(share(d.duplicates) + " coincide with another point or lie within rounding of it and were merged (diagnostics "
                 "duplicates): repeated points, or coordinates stored coarser than the sample's spacing");
+  }
+  if (triangles > 0 && 50 * d.long_sides > 3 * triangles) {
+    char pct[32];
+    std::snprintf(pct, sizeof pct, "%.1f", 100.0 * static_cast<double>(d.long_sides) / static_cast<double>(3 * triangles));
+    w.push_back(std::to_string(d.long_sides) + " of " + std::to_string(3 * triangles) + " triangle sides (" + pct +
+                "%) are longer than the neighbourhood graph's reach c max(phi) (diagnostics long_sides; subsample at " +
+                std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
+                "): triangles that bridge the sample, as left by a sample too sparse for its curvature, noise or "
+                "features sharper than the sampling resolves");
   }
   if (input_points > 0 && 200 * lost > input_points) {
     w.push_back(share(lost) + ", duplicates not counted, are no vertex of the mesh (diagnostics unused_points, "

@@ -62,7 +62,8 @@ struct ReconstructOptions {
   unsigned hops = 3;                      ///< k of the k-hop-stable subsample
   /// When the faces stage finds the sites too sparse for the surface (interior loops, or isolated
   /// sites it had to absorb), subsample again with one hop less (down to 1) and redo the stages up
-  /// to the faces.
+  /// to the faces; when more than 2% of the final mesh's triangle sides are no graph edge
+  /// (diagnostics long_sides), the same from the subsample to the reinsertion.
   bool adaptive_hops = true;
   SiteAdjacencyOptions adjacency{};
   SiteFacesOptions faces{};
@@ -87,6 +88,11 @@ struct ReconstructDiagnostics {
   CleanDiagnostics clean;
   std::size_t sites = 0, site_triangles = 0;
   unsigned hops_used = 0;      ///< the subsample's hop count after adaptive_hops (= options.hops if not lowered)
+  /// Triangle sides of the mesh (an interior edge counts twice) longer than c max(φ) of their ends,
+  /// i.e. no neighbourhood-graph edge under the paper's rule. <= 0.2% of the sides on correct
+  /// meshes of the fixtures; a large share means triangles that bridge the sample (a site mesh too
+  /// coarse for the surface, noise, undersampling). Above 2% adaptive_hops refines the subsample.
+  std::size_t long_sides = 0;
   LfsDiagnostics lfs;
   NeighbourhoodGraphDiagnostics graph;
   SubsampleDiagnostics subsample;
@@ -109,6 +115,7 @@ struct Reconstruction {
   /// What the caller should know before trusting this mesh, one sentence each (empty when nothing
   /// is suspicious; measured empty on seven fixture shapes, 20k blue-noise points with normal noise
   /// up to 1 spacing (the sphere up to 1.5), and on the bunny and kitten scans): holes the sample does not explain, subsample sites left unmeshed,
+  /// triangles that bridge the sample,
   /// input points that are not vertices of the mesh. Each names its count and the diagnostics
   /// field it comes from. See result_warnings.
   std::vector<std::string> warnings;
@@ -122,8 +129,10 @@ struct Reconstruction {
 /// than 10% of the points merged as duplicates (e.g. coordinates stored coarser than the spacing:
 /// a unit sphere moved to 1e15, where a double's step is 0.125); more than 0.5% of the points
 /// unused, merged duplicates not counted (the fixtures leave at most 0.11%
-/// out, at 1 spacing of noise).
-std::vector<std::string> result_warnings(const ReconstructDiagnostics& diagnostics, std::size_t input_points);
+/// out, at 1 spacing of noise); more than 2% of the sides of the mesh's `triangles` triangles
+/// longer than the graph's reach (long_sides; skipped when `triangles` is 0).
+std::vector<std::string> result_warnings(const ReconstructDiagnostics& diagnostics, std::size_t input_points,
+                                         std::size_t triangles = 0);
 
 Reconstruction reconstruct(const PointView& points, const ReconstructOptions& options = {});
 
