@@ -6,9 +6,12 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numbers>
+#include <tuple>
 #include <vector>
 
 #include <tbb/global_control.h>
@@ -272,6 +275,128 @@ TEST(Reinsert, FlipToAnEdgeOfTheNewPointsLinkIsRefused) {
     EXPECT_EQ(t.euler, 2);
     EXPECT_TRUE(t.consistent);
   }
+}
+
+// The boundary peel reads the local scale (mean interior edge length) of a boundary edge's ends;
+// reinsert_points.cpp computes it only for the vertices on the boundary before the peel and, for
+// an interior apex, from its star when that apex joins the boundary. Here the peel is redone on
+// the unpeeled mesh by the documented rule with the scale of every vertex computed up front, in
+// (triangle, slot) order: the same triangles must go, the kept ones in the same order.
+std::vector<Triangle> reference_peel(const mt::Sample& s, const std::vector<Triangle>& tris, double peel_degrees) {
+  const std::size_t nt = tris.size(), n = s.size();
+  std::vector<std::array<index_t, 3>> adj(nt, {lfsrecon::invalid_index, lfsrecon::invalid_index, lfsrecon::invalid_index});
+  std::vector<std::tuple<std::uint64_t, index_t, int>> he;
+  for (std::size_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k) {
+      const index_t a = tris[t][k], b = tris[t][(k + 1) % 3];
+      he.emplace_back(a < b ? (std::uint64_t{a} << 32 | b) : (std::uint64_t{b} << 32 | a), static_cast<index_t>(t), k);
+    }
+  std::sort(he.begin(), he.end());
+  for (std::size_t i = 0; i + 1 < he.size(); ++i)
+    if (std::get<0>(he[i]) == std::get<0>(he[i + 1])) {
+      adj[std::get<1>(he[i])][std::get<2>(he[i])] = std::get<1>(he[i + 1]);
+      adj[std::get<1>(he[i + 1])][std::get<2>(he[i + 1])] = std::get<1>(he[i]);
+    }
+  std::vector<std::uint8_t> on_boundary(n, 0), alive(nt, 1);
+  std::vector<double> scale(n, 0.0);
+  std::vector<std::uint32_t> cnt(n, 0);
+  for (std::size_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k) {
+      const index_t a = tris[t][k], b = tris[t][(k + 1) % 3];
+      if (adj[t][k] == lfsrecon::invalid_index) {
+        on_boundary[a] = on_boundary[b] = 1;
+        continue;
+      }
+      const double l = (s.p(a) - s.p(b)).norm();
+      scale[a] += l, scale[b] += l, ++cnt[a], ++cnt[b];
+    }
+  for (std::size_t v = 0; v < n; ++v) scale[v] = cnt[v] ? scale[v] / cnt[v] : std::numeric_limits<double>::infinity();
+  struct Cand {
+    double len2;
+    index_t t;
+    int k;
+    bool operator<(const Cand& o) const { return std::tie(len2, o.t, o.k) < std::tie(o.len2, t, k); }
+  };
+  std::vector<Cand> heap;
+  auto consider = [&](index_t t, int k) {
+    heap.push_back({(s.p(tris[t][k]) - s.p(tris[t][(k + 1) % 3])).squaredNorm(), t, k});
+    std::push_heap(heap.begin(), heap.end());
+  };
+  auto slot = [&](index_t t, index_t a, index_t b) {
+    for (int k = 0; k < 3; ++k)
+      if ((tris[t][k] == a && tris[t][(k + 1) % 3] == b) || (tris[t][k] == b && tris[t][(k + 1) % 3] == a)) return k;
+    return -1;
+  };
+  for (std::size_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k)
+      if (adj[t][k] == lfsrecon::invalid_index) consider(static_cast<index_t>(t), k);
+  const double peel_cos = std::cos(peel_degrees * std::numbers::pi / 180.0);
+  while (!heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end());
+    const Cand c = heap.back();
+    heap.pop_back();
+    const index_t t = c.t;
+    const int k = c.k;
+    if (!alive[t] || adj[t][k] != lfsrecon::invalid_index) continue;
+    if (adj[t][(k + 1) % 3] == lfsrecon::invalid_index || adj[t][(k + 2) % 3] == lfsrecon::invalid_index) continue;
+    const index_t x = tris[t][k], y = tris[t][(k + 1) % 3], z = tris[t][(k + 2) % 3];
+    if (on_boundary[z]) continue;
+    const Eigen::Vector3d ex = s.p(x) - s.p(z), ey = s.p(y) - s.p(z);
+    const double cos_z = ex.dot(ey) / std::sqrt(ex.squaredNorm() * ey.squaredNorm());
+    const double lim = 2.0 * std::max(scale[x], scale[y]);
+    if (!(c.len2 > lim * lim) && !(cos_z < peel_cos)) continue;
+    const index_t uyz = adj[t][(k + 1) % 3], uzx = adj[t][(k + 2) % 3];
+    adj[uyz][slot(uyz, y, z)] = lfsrecon::invalid_index;
+    adj[uzx][slot(uzx, z, x)] = lfsrecon::invalid_index;
+    alive[t] = 0;
+    adj[t] = {lfsrecon::invalid_index, lfsrecon::invalid_index, lfsrecon::invalid_index};
+    on_boundary[z] = 1;
+    consider(uyz, slot(uyz, y, z));
+    consider(uzx, slot(uzx, z, x));
+  }
+  std::vector<Triangle> kept;
+  for (std::size_t t = 0; t < nt; ++t)
+    if (alive[t]) kept.push_back(tris[t]);
+  return kept;
+}
+
+TEST(Reinsert, PeelMatchesAPeelWithEveryScaleComputedFirst) {
+  std::size_t peeled = 0;
+  struct Case {
+    mt::Sample s;
+    double radius;
+    unsigned k;
+  };
+  std::vector<Case> cases;
+  cases.push_back({mt::planar_disk(1.0, 0.05, 0.4), 1.6 * 0.05, 3});
+  cases.push_back({mt::cylinder(0.5, 1.5, 0.05), 0.08, 3});
+  cases.push_back({mt::moebius(1.0, 0.35, 0.04), 1.6 * 0.04, 2});
+  {
+    // An annulus: its inner circle is concave, so the site mesh has chords across the hole that
+    // the peel removes by length, and the apexes it exposes are tested in turn.
+    const mt::Sample disk = mt::planar_disk(1.0, 0.05, 0.4);
+    mt::Sample ring;
+    for (std::size_t i = 0; i < disk.size(); ++i)
+      if (disk.p(i).norm() > 0.45) ring.add(disk.p(i), Eigen::Vector3d(0, 0, 1));
+    cases.push_back({ring, 1.6 * 0.05, 3});
+  }
+  for (const Case& cs : cases) {
+    const mt::Sample& s = cs.s;
+    const auto c = mt::site_chain(s, cs.radius, cs.k);
+    for (const double degrees : {150.0, 120.0, 179.0}) {
+      lfsrecon::ReinsertOptions o = small_blocks(400);
+      o.peel_angle_degrees = degrees;
+      o.peel_boundary = false;
+      const auto unpeeled = lfsrecon::reinsert_points(s.view(), c.graph, c.reg.owner, c.reg.hop, c.mesh, o);
+      o.peel_boundary = true;
+      const auto out = lfsrecon::reinsert_points(s.view(), c.graph, c.reg.owner, c.reg.hop, c.mesh, o);
+      const std::vector<Triangle> before = mt::triangles_of(unpeeled.mesh), after = mt::triangles_of(out.mesh);
+      EXPECT_EQ(after, reference_peel(s, before, degrees));
+      EXPECT_EQ(before.size() - after.size(), out.diagnostics.peeled);
+      peeled += out.diagnostics.peeled;
+    }
+  }
+  EXPECT_GT(peeled, 10u);  // the rule was exercised, cascades included (a peeled apex's edges are candidates)
 }
 
 TEST(Reinsert, RejectsBadSizes) {

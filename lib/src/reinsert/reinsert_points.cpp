@@ -370,19 +370,31 @@ class FlipMesh {
   }
 
   // Keeps the triangles with new_id[t] != invalid_index (nothing links to the others), moved to
-  // new_id[t] < count in increasing order; adjacency and vt follow. O(T + n).
+  // new_id[t] < count in increasing order; adjacency and vt follow. O(T + n). The renumbering of
+  // A and vt is element-wise, so parallel; only the moves (new_id[t] <= t, in increasing t, as an
+  // in-place compaction must) are sequential, and skip the kept prefix (the parallel rounds keep
+  // every triangle before their slot ranges where it is).
   void compact(const std::vector<index_t>& new_id, index_t count) {
-    for (std::size_t t = 0; t < T.size(); ++t) {
+    constexpr std::size_t kGrain = 16384;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, T.size(), kGrain), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t t = r.begin(); t < r.end(); ++t) {
+        if (new_id[t] == invalid_index) continue;
+        for (index_t& u : A[t]) u = u == invalid_index ? invalid_index : new_id[u];
+      }
+    });
+    std::size_t t = 0;
+    while (t < T.size() && new_id[t] == t) ++t;
+    for (; t < T.size(); ++t) {
       if (new_id[t] == invalid_index) continue;
-      std::array<index_t, 3> a = A[t];
-      for (index_t& u : a) u = u == invalid_index ? invalid_index : new_id[u];
       T[new_id[t]] = T[t];
-      A[new_id[t]] = a;
+      A[new_id[t]] = A[t];
     }
     T.resize(count);
     A.resize(count);
-    for (index_t& t : vt)
-      if (t != invalid_index) t = new_id[t];
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, vt.size(), kGrain), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t v = r.begin(); v < r.end(); ++v)
+        if (vt[v] != invalid_index) vt[v] = new_id[vt[v]];
+    });
   }
 
   // has_edge(p, w) for the vertex p being legalised, from p's link. Its flips replace edges
@@ -460,8 +472,24 @@ class FlipMesh {
     }
   }
 
-  // Interior edges (t, k) with A[t][k] > t (each once) for which keep(t, k) holds, in (t, k)
-  // order; keep() is evaluated in parallel over chunks of triangles and must only read.
+  // Edge slots (t, k) for which keep(t, k) holds, in (t, k) order; keep() is evaluated in
+  // parallel over chunks of triangles and must only read.
+  template <class Keep>
+  std::vector<std::pair<index_t, int>> edges_where(const Keep& keep) const {
+    constexpr std::size_t kChunk = 16384;
+    const std::size_t chunks = (T.size() + kChunk - 1) / kChunk;
+    std::vector<std::vector<std::pair<index_t, int>>> part(chunks);
+    tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
+      for (std::size_t t = c * kChunk; t < std::min(T.size(), (c + 1) * kChunk); ++t)
+        for (int k = 0; k < 3; ++k)
+          if (keep(static_cast<index_t>(t), k)) part[c].emplace_back(static_cast<index_t>(t), k);
+    });
+    std::vector<std::pair<index_t, int>> out;
+    for (const auto& v : part) out.insert(out.end(), v.begin(), v.end());
+    return out;
+  }
+  // Interior edges (t, k) with A[t][k] > t (each once) for which keep(t, k) holds, as edges_where
+  // (its loop written out: through edges_where's lambda the two scans cost 5% more).
   template <class Keep>
   std::vector<std::pair<index_t, int>> interior_edges_where(const Keep& keep) const {
     constexpr std::size_t kChunk = 16384;
@@ -578,24 +606,84 @@ class FlipMesh {
   // (V same, E - 1, F - 1). Longest boundary edge first, ties by triangle and slot:
   // deterministic. O(B log B) for B candidate edges.
   std::vector<std::uint8_t> alive;
+  // Mean length of v's interior edges (infinity without any), summed over the half-edges at v in
+  // (t, k) order - the order of a pass over all triangles, so the bits are those of that pass.
+  // Valid while no triangle of v's star has been peeled: then v's spokes keep their adjacency.
+  // v's star is its fan from vt[v] (a manifold vertex), its triangles sorted; a fan that does not
+  // close (v on the boundary, or the guard) is scanned over all triangles instead. O(star).
+  double interior_edge_scale(index_t v, std::vector<std::pair<index_t, int>>& half) const {
+    half.clear();
+    const index_t t0 = vt[v];
+    bool closed = false;
+    if (t0 != invalid_index) {
+      // Orientation-free rotation (as has_edge's): leave each triangle by its edge (v, q) other
+      // than the one it was entered by.
+      index_t t = t0;
+      int kv = slot_of_vertex(T[t0], v);
+      index_t q = kv < 0 ? invalid_index : T[t0][next3(kv)];
+      for (std::size_t guard = 0; guard < 4096 && kv >= 0; ++guard) {
+        half.emplace_back(t, kv);         // edge (v, next)
+        half.emplace_back(t, prev3(kv));  // edge (prev, v)
+        const int e = T[t][next3(kv)] == q ? kv : prev3(kv);
+        const index_t u = A[t][e];
+        if (u == invalid_index) break;
+        if (u == t0) {
+          closed = true;
+          break;
+        }
+        const int ku = slot_of_vertex(T[u], v);
+        if (ku < 0) break;
+        const index_t r1 = T[u][next3(ku)], r2 = T[u][prev3(ku)];
+        q = r1 == q ? r2 : r1;
+        t = u;
+        kv = ku;
+      }
+    }
+    if (!closed) {
+      half.clear();
+      for (std::size_t t = 0; t < T.size(); ++t)
+        for (int k = 0; k < 3; ++k)
+          if (T[t][k] == v || T[t][next3(k)] == v) half.emplace_back(static_cast<index_t>(t), k);
+    } else {
+      std::sort(half.begin(), half.end());
+    }
+    double sum = 0.0;
+    std::uint32_t cnt = 0;
+    for (const auto& [t, k] : half) {
+      if (A[t][k] == invalid_index) continue;
+      sum += (P[T[t][k]] - P[T[t][next3(k)]]).norm();
+      ++cnt;
+    }
+    return cnt ? sum / cnt : std::numeric_limits<double>::infinity();
+  }
   std::size_t peel(double peel_cos) {
+    // The boundary edges first (a parallel scan): a closed mesh has nothing to peel, and only the
+    // scale of boundary vertices is ever read (an interior apex gets its own when it joins the
+    // boundary), so the per-vertex pass over every edge with its square roots (sequential: 4% of
+    // the stage's instructions on a closed 2e5 torus) is not made.
+    std::vector<std::pair<index_t, int>> open = edges_where([&](index_t t, int k) { return A[t][k] == invalid_index; });
+    if (open.empty()) return 0;
     alive.assign(T.size(), 1);
     std::vector<std::uint8_t> on_boundary(P.size(), 0);
-    for (std::size_t t = 0; t < T.size(); ++t)
-      for (int k = 0; k < 3; ++k)
-        if (A[t][k] == invalid_index) on_boundary[T[t][k]] = on_boundary[T[t][(k + 1) % 3]] = 1;
-    // Local scale: mean length of each vertex's interior edges (boundary chords excluded).
+    for (const auto& [t, k] : open) on_boundary[T[t][k]] = on_boundary[T[t][next3(k)]] = 1;
+    // Local scale: mean length of each boundary vertex's interior edges (boundary chords
+    // excluded), in the same (t, k) order as one pass over all edges.
     constexpr double kPeelLength = 2.0;
-    std::vector<double> scale(P.size(), 0.0);
-    std::vector<std::uint32_t> cnt(P.size(), 0);
-    for (std::size_t t = 0; t < T.size(); ++t)
-      for (int k = 0; k < 3; ++k)
-        if (A[t][k] != invalid_index) {
-          const index_t a = T[t][k], b = T[t][(k + 1) % 3];
+    std::vector<double> scale(P.size(), std::numeric_limits<double>::infinity());
+    {
+      std::vector<double> sum(P.size(), 0.0);
+      std::vector<std::uint32_t> cnt(P.size(), 0);
+      for (std::size_t t = 0; t < T.size(); ++t)
+        for (int k = 0; k < 3; ++k) {
+          const index_t a = T[t][k], b = T[t][next3(k)];
+          if (A[t][k] == invalid_index || !(on_boundary[a] | on_boundary[b])) continue;
           const double l = (P[a] - P[b]).norm();
-          scale[a] += l, scale[b] += l, ++cnt[a], ++cnt[b];
+          sum[a] += l, sum[b] += l, ++cnt[a], ++cnt[b];
         }
-    for (std::size_t v = 0; v < P.size(); ++v) scale[v] = cnt[v] ? scale[v] / cnt[v] : std::numeric_limits<double>::infinity();
+      for (std::size_t v = 0; v < P.size(); ++v)
+        if (on_boundary[v] && cnt[v]) scale[v] = sum[v] / cnt[v];
+    }
+    std::vector<std::pair<index_t, int>> half;  // interior_edge_scale's scratch
     struct Cand {
       double len2;
       index_t t;
@@ -608,9 +696,7 @@ class FlipMesh {
       heap.push_back({(P[x] - P[y]).squaredNorm(), t, k});
       std::push_heap(heap.begin(), heap.end());
     };
-    for (std::size_t t = 0; t < T.size(); ++t)
-      for (int k = 0; k < 3; ++k)
-        if (A[t][k] == invalid_index) consider(static_cast<index_t>(t), k);
+    for (const auto& [t, k] : open) consider(t, k);
     std::size_t peeled = 0;
     while (!heap.empty()) {
       std::pop_heap(heap.begin(), heap.end());
@@ -627,6 +713,9 @@ class FlipMesh {
       const double lim = kPeelLength * std::max(scale[x], scale[y]);
       const bool too_long = c.len2 > lim * lim;
       if (!too_long && !(cos_z < peel_cos)) continue;
+      // z joins the boundary: its scale from its star as it was (none of it peeled yet, else z
+      // would be on the boundary already).
+      scale[z] = interior_edge_scale(z, half);
       // Remove t: its neighbours across (y, z) and (z, x) get a boundary edge there.
       const index_t uyz = A[t][(k + 1) % 3], uzx = A[t][(k + 2) % 3];
       relink(uyz, y, z, t, invalid_index);
@@ -697,6 +786,12 @@ class FlipMesh {
   // input order. O(B · g · R) for B boundary edges, g graph neighbours and R points per region.
   std::size_t refine_boundary(std::span<const index_t> owner, std::span<const std::uint8_t> flagged, const CsrGraph& graph) {
     const std::size_t n = P.size();
+    std::vector<std::pair<index_t, int>> work;
+    for (std::size_t t = 0; t < T.size(); ++t)
+      for (int k = 0; k < 3; ++k)
+        if (A[t][k] == invalid_index) work.emplace_back(static_cast<index_t>(t), k);
+    std::reverse(work.begin(), work.end());  // popped from the back: triangle order
+    if (work.empty()) return 0;  // closed: the region lists below (two passes over n) are not needed
     // Voronoi regions as CSR: region_start[s] .. region_start[s + 1] in region_points.
     std::vector<index_t> region_start(n + 1, 0), region_points;
     for (std::size_t v = 0; v < n; ++v)
@@ -713,11 +808,6 @@ class FlipMesh {
         if (P[a][c] != P[b][c]) return P[a][c] < P[b][c];
       return a < b;
     };
-    std::vector<std::pair<index_t, int>> work;
-    for (std::size_t t = 0; t < T.size(); ++t)
-      for (int k = 0; k < 3; ++k)
-        if (A[t][k] == invalid_index) work.emplace_back(static_cast<index_t>(t), k);
-    std::reverse(work.begin(), work.end());  // popped from the back: triangle order
     std::size_t splits = 0;
     std::vector<index_t> sites;  // the regions searched for one edge (reused)
     while (!work.empty()) {
@@ -1660,20 +1750,45 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
       std::vector<std::size_t> fill(block_begin.begin(), block_begin.end() - 1);
       for (const index_t p : list) by_block[fill[region_block[rank[owner[p]]]]++] = p;
     }
+    // The block maps and the start triangles below are element-wise, so parallel (sequential,
+    // these passes over n and over the triangles were a tenth of the stage's sequential work).
+    constexpr std::size_t kGrain = 16384;
     std::vector<std::uint16_t> vert_block(n, kShared);
-    for (std::size_t v = 0; v < n; ++v)
-      if (owner[v] < n) vert_block[v] = region_block[rank[owner[v]]];
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t v = r.begin(); v < r.end(); ++v)
+        if (owner[v] < n) vert_block[v] = region_block[rank[owner[v]]];
+    });
     const std::size_t first_slot = store.T.size();
     std::vector<std::uint16_t> tri_block(first_slot, kShared);
-    for (std::size_t t = 0; t < first_slot; ++t) {
-      const Triangle& tr = store.T[t];
-      if (vert_block[tr[0]] == vert_block[tr[1]] && vert_block[tr[0]] == vert_block[tr[2]]) tri_block[t] = vert_block[tr[0]];
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, first_slot, kGrain), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t t = r.begin(); t < r.end(); ++t) {
+        const Triangle& tr = store.T[t];
+        if (vert_block[tr[0]] == vert_block[tr[1]] && vert_block[tr[0]] == vert_block[tr[2]]) tri_block[t] = vert_block[tr[0]];
+      }
+    });
+    // Each vertex whose start triangle is shared starts from its own block's first triangle (in
+    // index order) where it has one: an atomic minimum over the vertex's own triangles, so the
+    // same vt for any schedule.
+    {
+      std::vector<std::uint8_t> moves(n, 0);  // vt[v] is a shared triangle
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t v = r.begin(); v < r.end(); ++v)
+          moves[v] = store.vt[v] != invalid_index && tri_block[store.vt[v]] == kShared;
+      });
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, first_slot, kGrain), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t t = r.begin(); t < r.end(); ++t) {
+          if (tri_block[t] == kShared) continue;
+          const index_t ti = static_cast<index_t>(t);
+          for (const index_t v : store.T[t]) {
+            if (!moves[v]) continue;
+            std::atomic_ref<index_t> at(store.vt[v]);
+            index_t cur = at.load(std::memory_order_relaxed);
+            while ((tri_block[cur] == kShared || ti < cur) && !at.compare_exchange_weak(cur, ti, std::memory_order_relaxed)) {
+            }
+          }
+        }
+      });
     }
-    // Each vertex starts from one of its own block's triangles where it has one.
-    for (std::size_t t = 0; t < first_slot; ++t)
-      if (tri_block[t] != kShared)
-        for (const index_t v : store.T[t])
-          if (tri_block[store.vt[v]] == kShared) store.vt[v] = static_cast<index_t>(t);
     // Slots: at most 2 new triangles per point except where an attachment closes ears (3); a
     // block that runs short defers the rest of its points.
     std::vector<std::size_t> slot_begin(blocks + 1);
@@ -1792,6 +1907,7 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
   // Orientability: the site mesh was BFS-oriented and every operation keeps orientation, so seam
   // edges exist only in its non-orientable components.
   std::vector<std::uint8_t> used(n, 0);
+  const bool count_seams = site_mesh.orientable;  // else the result is non-orientable whatever they are
   const auto [seams, boundary_edges] = tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, nt, 8192), std::pair<std::size_t, std::size_t>{0, 0},
       [&](const tbb::blocked_range<std::size_t>& r, std::pair<std::size_t, std::size_t> acc) {
@@ -1804,9 +1920,10 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
               ++acc.second;
               continue;
             }
-            if (u < t) continue;
-            const int ku = mesh.slot_of_edge(u, mesh.T[t][k], mesh.T[t][(k + 1) % 3]);
-            acc.first += ku >= 0 && mesh.T[u][ku] == mesh.T[t][k];
+            if (u < t || !count_seams) continue;
+            // A seam: u runs along the edge in t's direction (a -> b) too.
+            const int ka = FlipMesh::slot_of_vertex(mesh.T[u], mesh.T[t][k]);
+            acc.first += ka >= 0 && mesh.T[u][next3(ka)] == mesh.T[t][next3(k)];
           }
         }
         return acc;
@@ -1821,16 +1938,15 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
   // Boundary loops from the adjacency: each boundary vertex of a manifold has two boundary edges.
   std::vector<std::array<index_t, 2>> bn(n, {invalid_index, invalid_index});
   std::size_t pinched = 0;
-  for (std::size_t t = 0; t < nt; ++t)
-    for (int k = 0; k < 3; ++k) {
-      if (mesh.A[t][k] != invalid_index) continue;
-      const index_t a = mesh.T[t][k], b = mesh.T[t][(k + 1) % 3];
-      for (const auto& [v, w] : {std::pair{a, b}, std::pair{b, a}}) {
-        if (bn[v][0] == invalid_index) bn[v][0] = w;
-        else if (bn[v][1] == invalid_index) bn[v][1] = w;
-        else ++pinched;
-      }
+  // The boundary edges in (t, k) order by a parallel scan (the loop over every slot was sequential).
+  for (const auto& [t, k] : mesh.edges_where([&](index_t e, int j) { return mesh.A[e][j] == invalid_index; })) {
+    const index_t a = mesh.T[t][k], b = mesh.T[t][(k + 1) % 3];
+    for (const auto& [v, w] : {std::pair{a, b}, std::pair{b, a}}) {
+      if (bn[v][0] == invalid_index) bn[v][0] = w;
+      else if (bn[v][1] == invalid_index) bn[v][1] = w;
+      else ++pinched;
     }
+  }
   (void)pinched;
   std::vector<std::uint8_t> on_loop(n, 0);
   for (std::size_t s = 0; s < n; ++s) {
