@@ -584,4 +584,39 @@ TEST(FairSplitTree, QueryPhaseAloneMatchesKnnWspd) {
   }
 }
 
+// The query kernel's two builds (AVX2 where this CPU has it, and the portable baseline) must give
+// the same bytes, equal to the oracle, on clouds full of ties: a lattice and a planar grid (many
+// equal distances), a jittered lattice (equal floats of distinct doubles, the own-leaf rank
+// fallback), 70 coincident copies per site (zero-extent leaves of more than 64 points, so more than
+// one 64-query mask block) and a cube; leaf sizes that are no multiple of the vector widths and
+// leaves at the end of the arrays exercise the masked lanes past a leaf. On a CPU without AVX2 both
+// calls run the baseline and the oracle check still applies.
+TEST(FairSplitTree, KernelBuildsGiveTheSameBytes) {
+  std::mt19937_64 rng(31);
+  std::uniform_real_distribution<double> jitter(-1e-9, 1e-9);
+  Cloud jittered = lattice3(11, 1.0);
+  for (double& x : jittered) x += jitter(rng);
+  const std::vector<std::pair<std::string, Cloud>> clouds = {
+      {"lattice12", lattice3(12, 1.0)},        {"grid60x50", planar_grid(60, 50, 0.5)},
+      {"jittered lattice11", jittered},        {"70 copies of 40", repeated(uniform_cube(40, 32), 70)},
+      {"cube6000", uniform_cube(6000, 33)}};
+  for (const auto& [name, c] : clouds) {
+    const PointView v(c.data(), c.size() / 3);
+    for (const std::size_t k : {1u, 7u, 16u, 33u}) {
+      for (const std::size_t min_leaf : {k + 1, k + 1 + k / 4, std::size_t{70}}) {
+        lfsrecon::detail::FairSplitTreeOptions o;
+        o.min_leaf = std::max(min_leaf, k + 1);
+        o.parallel_cutoff = 900;
+        const auto t = lfsrecon::detail::build_fair_split_tree(v, o);
+        const auto np = lfsrecon::detail::near_leaf_pairs(t, 2.0, 900);
+        const std::string what = name + " k=" + std::to_string(k) + " min_leaf=" + std::to_string(o.min_leaf);
+        const KnnResult base = lfsrecon::detail::knn_from_tree(t, np, k, lfsrecon::detail::KnnKernel::baseline);
+        const KnnResult automatic = lfsrecon::detail::knn_from_tree(t, np, k, lfsrecon::detail::KnnKernel::automatic);
+        expect_identical(automatic, base, what + " automatic vs baseline");
+        expect_matches_oracle(v, base, k, what + " baseline", 250);
+      }
+    }
+  }
+}
+
 }  // namespace

@@ -16,6 +16,7 @@
 #include <string>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -220,34 +221,42 @@ template <typename GetSink, typename Emit>
 struct PairFinder {
   using Sink = std::remove_reference_t<decltype(std::declval<GetSink&>()())>;
   const FstNode* nodes;
+  const double* diam;  // diam2 of every node, computed once: the test below needed up to four per call
   double c2;
   std::size_t cutoff;
   GetSink get_sink;
   Emit emit;
 
-  [[nodiscard]] bool separated(const FstNode& a, const FstNode& b) const noexcept {
-    return box_distance2(a, b) > c2 * std::max(diam2(a), diam2(b));
+  [[nodiscard]] bool separated(const FstNode& a, const FstNode& b, double da, double db) const noexcept {
+    return box_distance2(a, b) > c2 * std::max(da, db);
   }
 
-  // sink: the calling thread's, or null above the cutoff (parallel part: fetched where needed).
+  // The separation test sits before the recursive call, not at its start: most pairs tested are
+  // separated, and a call (prologue, epilogue) cost more than the test.
+  [[gnu::always_inline]] void find_if_near(index_t ia, index_t ib, Sink* sink) const {
+    if (!separated(nodes[ia], nodes[ib], diam[ia], diam[ib])) find(ia, ib, sink);
+  }
+
+  // Precondition: (ia, ib) not separated. sink: the calling thread's, or null above the cutoff
+  // (parallel part: fetched where needed).
   void find(index_t ia, index_t ib, Sink* sink) const {
     const FstNode& a = nodes[ia];
     const FstNode& b = nodes[ib];
-    if (separated(a, b)) return;
+    const double da = diam[ia], db = diam[ib];
     if (a.is_leaf() && b.is_leaf()) {
       emit(sink != nullptr ? *sink : get_sink(), std::min(a.right, b.right), std::max(a.right, b.right));
       return;
     }
-    const bool split_a = b.is_leaf() || (!a.is_leaf() && diam2(a) >= diam2(b));
+    const bool split_a = b.is_leaf() || (!a.is_leaf() && da >= db);
     const index_t s = split_a ? ia : ib;
     const index_t other = split_a ? ib : ia;
     const index_t c0 = nodes[s].left, c1 = nodes[s].right;
     if (static_cast<std::size_t>(a.size()) + b.size() >= cutoff) {
-      tbb::parallel_invoke([&] { find(c0, other, nullptr); }, [&] { find(c1, other, nullptr); });
+      tbb::parallel_invoke([&] { find_if_near(c0, other, nullptr); }, [&] { find_if_near(c1, other, nullptr); });
     } else {
       if (sink == nullptr) sink = &get_sink();
-      find(c0, other, sink);
-      find(c1, other, sink);
+      find_if_near(c0, other, sink);
+      find_if_near(c1, other, sink);
     }
   }
 
@@ -256,19 +265,21 @@ struct PairFinder {
     if (node.is_leaf()) return;
     if (node.size() >= cutoff) {
       tbb::parallel_invoke([&] { visit(node.left, nullptr); }, [&] { visit(node.right, nullptr); },
-                           [&] { find(node.left, node.right, nullptr); });
+                           [&] { find_if_near(node.left, node.right, nullptr); });
     } else {
       if (sink == nullptr) sink = &get_sink();
       visit(node.left, sink);
       visit(node.right, sink);
-      find(node.left, node.right, sink);
+      find_if_near(node.left, node.right, sink);
     }
   }
 };
 
 template <typename GetSink, typename Emit>
 void find_pairs(const FairSplitTree& tree, double c2, std::size_t cutoff, GetSink get_sink, Emit emit) {
-  const PairFinder<GetSink, Emit> finder{tree.nodes.data(), c2, std::max<std::size_t>(cutoff, 1), get_sink, emit};
+  std::vector<double> diam(tree.nodes.size());
+  for (std::size_t i = 0; i < diam.size(); ++i) diam[i] = diam2(tree.nodes[i]);
+  const PairFinder<GetSink, Emit> finder{tree.nodes.data(), diam.data(), c2, std::max<std::size_t>(cutoff, 1), get_sink, emit};
   finder.visit(0, nullptr);
 }
 

@@ -29,10 +29,16 @@ struct KnnWspdOptions {
 KnnResult knn_wspd(const PointView& points, const KnnWspdOptions& options);
 
 namespace detail {
+/// Which build of the query kernel runs: `automatic` takes the AVX2 one on an x86-64 CPU that has
+/// AVX2, `baseline` always the portable one (SSE2 on x86-64). Both give the same bytes; the choice
+/// exists so that tests can compare them on one machine.
+enum class KnnKernel { automatic, baseline };
+
 /// The query phase alone, for callers that already hold a tree and its near pairs.
 /// Precondition: tree.min_leaf >= k + 1 (or the tree is a single leaf); pairs from near_leaf_pairs
 /// with separation >= 2. Throws Error(invalid_argument) when tree.min_leaf < k + 1 with > 1 leaf.
-KnnResult knn_from_tree(const FairSplitTree& tree, const NearPairs& pairs, std::size_t k);
+KnnResult knn_from_tree(const FairSplitTree& tree, const NearPairs& pairs, std::size_t k,
+                        KnnKernel kernel = KnnKernel::automatic);
 }  // namespace detail
 
 }  // namespace lfsrecon
