@@ -288,6 +288,68 @@ TEST(SiteFaces, HoleFoldedInItsNewellPlaneIsFilled) {
   EXPECT_LE(mesh.diagnostics.isolated_sites, bad);
 }
 
+// A closed thin part: a disk of radius rd thickened by rho (two flat faces joined by a half-torus
+// rim), hexagonal grids of spacing h with jitter, exact normals.
+mt::Sample thick_disk(double rd, double rho, double h, double jitter) {
+  mt::Sample s;
+  std::uint64_t id = 0;
+  const int m = static_cast<int>(rd / h) + 2;
+  for (const int side : {-1, 1})
+    for (int j = -2 * m; j <= 2 * m; ++j)
+      for (int i = -2 * m; i <= 2 * m; ++i) {
+        double x = (i + 0.5 * (j & 1) + (side > 0 ? 0.25 : 0.0)) * h, y = j * h * std::sqrt(3.0) / 2;
+        x += jitter * h * (mt::hash01(++id) - 0.5);
+        y += jitter * h * (mt::hash01(++id) - 0.5);
+        if (x * x + y * y < rd * rd) s.add({x, y, side * rho}, {0, 0, static_cast<double>(side)});
+      }
+  const int na = static_cast<int>(std::round(2 * std::numbers::pi * rd / h));
+  const int nb = static_cast<int>(std::round(std::numbers::pi * rho / h));
+  for (int i = 0; i < na; ++i)
+    for (int j = 0; j < nb; ++j) {
+      const double a = 2 * std::numbers::pi * (i + jitter * (mt::hash01(++id) - 0.5)) / na;
+      const double b = std::numbers::pi * (-0.5 + (j + 0.5 + 0.3 * jitter * (mt::hash01(++id) - 0.5)) / nb);
+      const Eigen::Vector3d nrm(std::cos(b) * std::cos(a), std::cos(b) * std::sin(a), std::sin(b));
+      s.add(Eigen::Vector3d(rd * std::cos(a), rd * std::sin(a), 0) + rho * nrm, nrm);
+    }
+  return s;
+}
+
+// A part thinner than the site spacing (thickness 6 h, sites about 7 h apart at 3 hops), like the
+// bunny's ear tip: the umbrellas of a flat face's sites reach past the rim to sites of the other
+// face, and all corners agreed on a chord from a top site to a bottom site over a rim pair whose
+// regions share a long interface - through the part's mid-plane (measured before the flip rule:
+// one such chord, 6.8 h long, 1.0 rho from the surface). The site mesh must wrap the rim instead:
+// no edge joins the two flat faces, nothing as deep as the mid-plane, still closed genus 0.
+TEST(SiteFaces, ThinPartIsWrappedAroundItsRimNotCutThrough) {
+  const double rd = 0.6, rho = 0.06, h = 0.02;
+  const mt::Sample s = thick_disk(rd, rho, h, 0.4);
+  const auto c = mt::site_chain(s, 1.6 * h, 3);
+  const mt::Topo t = mt::topo(c.mesh.triangles);
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 2);
+  EXPECT_EQ(t.boundary_edges, 0u);
+  EXPECT_TRUE(t.consistent);
+  EXPECT_GE(c.mesh.diagnostics.uncertified_flips, 1u);
+  auto over_disk = [&](const Eigen::Vector3d& p) { return p.head<2>().norm() < rd; };
+  auto distance = [&](const Eigen::Vector3d& p) {
+    const double r = p.head<2>().norm();
+    return r <= rd ? std::fabs(std::fabs(p.z()) - rho) : std::fabs(std::hypot(r - rd, p.z()) - rho);
+  };
+  std::size_t through = 0;
+  double deepest = 0;
+  for (const Triangle& tr : c.mesh.triangles) {
+    for (int e = 0; e < 3; ++e) {
+      const Eigen::Vector3d p = s.p(tr[e]), q = s.p(tr[(e + 1) % 3]);
+      through += over_disk(p) && over_disk(q) && p.z() * q.z() < 0;
+    }
+    const Eigen::Vector3d a = s.p(tr[0]), b = s.p(tr[1]), d = s.p(tr[2]);
+    for (int i = 0; i <= 4; ++i)
+      for (int j = 0; i + j <= 4; ++j) deepest = std::max(deepest, distance(a + (b - a) * (i / 4.0) + (d - a) * (j / 4.0)));
+  }
+  EXPECT_EQ(through, 0u);
+  EXPECT_LT(deepest, 0.9 * rho);
+}
+
 TEST(SiteFaces, DeterministicForAnyThreadCount) {
   const mt::Sample s = mt::sphere(2500);
   const double h = std::sqrt(4 * std::numbers::pi / 2500.0);

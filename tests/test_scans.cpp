@@ -196,16 +196,23 @@ TEST(Bunny, AllPointsUsedOneComponent) {
   REQUIRE_SCAN(bunny_path());
   expect_all_points_one_component(bunny());
 }
-// Known gap (measured 2026-12-14 02:45, default options, hops lowered to 2): mesh -> source max
-// 2.45 spacings (p99 ~ 1e-14: the mesh is the source's triangulation but for 471 of 75 408
-// triangles), source -> mesh 0.59. The worst triangles (2.45 spacings off) are at the left ear's
-// tip, where the ear is thinner than the site spacing: the site mesh caps it with triangles that
-// join sites of its front to sites of its back (site 13872 with 22435 and 13131, source normals
-// 130-145 degrees apart), the front points inserted into those caps keep fans of 5-spacing edges
-// to the back (vertex 4741), and no single flip removes them (the quads are not convex in the
-// tangent plane). Before the outlier test was made robust to density steps the
-// clean stage took 550 of these points for outliers (6 components); before adaptive_hops, at 3
-// hops: 2 components, 2 loops, mesh -> source 8.14.
+// Known gap (measured 2026-12-21, default options, hops lowered to 2): mesh -> source max 1.77
+// spacings (p99 ~ 1e-14), source -> mesh 0.41; 14 triangles are more than 1 spacing off, 12 of them
+// at the left ear's tip, which is 2.4-3.6 spacings thick there while the sites are 5-10 apart
+// (the other 2, 1.15 off, at vertex 26883, also 3.3 spacings thick). Two causes at the tip:
+//  * point 13144 (back face) has phi 1.6 spacings, so its graph edges (2.5 phi = 4 spacings, max
+//    rule) cross the ear to the front face: rim site 29114's region holds front points at hop 2
+//    through it (32594, 20729, 32593, ...), and the reinsertion puts them onto the back face
+//    (32594 ends up with one of its five source neighbours and 3.7-3.8-spacing edges to back
+//    points 13144, 17390, 19395; triangle (32594, 13144, 20729) 1.77 off);
+//  * the site triangles that wrap the tip are up to 1.3 spacings off it (13131, 17527, 36909),
+//    and the points inserted into them near site 13170 stay 1.44 off.
+// Both are gone at hops 1 (FineSubsample below: 0.20). Before the faces stage flipped chords the
+// umbrellas chose over a strongly certified pair (site_faces.cpp, flip_uncertified_edges) it was
+// 2.45: front site 13872 was joined to back sites 22435 and 13131 through the ear, 2.6 spacings
+// inside it. Before the outlier test was made robust to density steps the clean stage took 550 of
+// these points for outliers (6 components); before adaptive_hops, at 3 hops: 2 components, 2
+// loops, mesh -> source 8.14.
 TEST(Bunny, DISABLED_WithinOneSpacingOfSourceMesh) {
   REQUIRE_SCAN(bunny_path());
   expect_within_one_spacing(bunny());
@@ -237,11 +244,11 @@ TEST(FineSubsample, BunnyClosedOneComponentAllPointsUsed) {
   expect_all_points_one_component(r);
   expect_like_source(r);
 }
-// Known gap (measured 2026-12-14 02:50, hops 1, no outlier removal): mesh -> source max 1.54
-// spacings, p99 ~ 1e-14 (the mesh is the source's triangulation except a few triangles),
-// source -> mesh 0.085. The triangles off the source (up to 1.54 spacings) are at the same ear
-// tip as in the default run (around vertex 13170), presumably the same cause.
-TEST(FineSubsample, DISABLED_BunnyWithinOneSpacingOfSourceMesh) {
+// Measured 2026-12-21 (hops 1, no outlier removal): mesh -> source max 0.20 spacings, p99 ~ 1e-14
+// (the mesh is the source's triangulation except a few triangles), source -> mesh 0.081; the same
+// with and without the faces stage's chord flips. (2026-12-14, with the reinsertion of then: 1.54,
+// at the ear tip around vertex 13170.)
+TEST(FineSubsample, BunnyWithinOneSpacingOfSourceMesh) {
   REQUIRE_SCAN(bunny_path());
   expect_within_one_spacing(bunny(kFine));
 }

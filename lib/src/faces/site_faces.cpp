@@ -305,6 +305,96 @@ void absorb_isolated_sites(std::vector<Triangle>& tris, const std::vector<Vec3>&
   }
 }
 
+// An edge (a, b) of the site mesh whose regions do not touch (no witness: only the 2-ring offered
+// it) gives way to the other diagonal (c, d) of its quad (a, b, c), (b, a, d) when (c, d) is
+// certified with at least as many witness edges as the quad's weakest side (an uncertified side
+// counts 0). Why: the 2-ring is there for quads whose regions meet at one corner (a few witnesses
+// on one diagonal, often the wrong one), where the umbrellas' geometry must decide. A pair whose
+// interface is as long as the quad's sides' is no corner contact: the sample runs from c's region
+// into d's between a and b, so the surface passes over (c, d), and the chord (a, b), whose regions
+// do not meet, leaves it. The umbrellas pick such a chord where the sites are sparser than the
+// surface is thin (the tangent plane at a reaches past a rim to sites on the far side): on the
+// bunny's left ear tip, 5 spacings thick with sites 7-9 apart, front site 13872 joined back sites
+// 22435 and 13131 across rim pairs (32706, 32231) and (32231, 36909) of 117 and 112 witnesses
+// (the quads' weakest sides: 11), chords 2.6 spacings inside the ear that the reinsertion's
+// points kept as fans of long edges (mesh -> source 2.45 spacings; 1.77 after the flips). The
+// umbrellas of a quad's corners cannot see this (each projects the four sites into its own plane,
+// and in 3D both pairs of a folded quad are Delaunay, so no flip test on lengths decides either),
+// which is why it is settled on the mesh, by the regions' evidence.
+// The flip is taken only when both new triangles face the quad's vector area (its boundary loop
+// a, d, b, c), i.e. the quad is not reflex at a or b in its own plane, and (c, d) is no edge yet;
+// it keeps the mesh manifold with the same boundary (only interior edges flip). It orients the
+// two new triangles like (a, b, c), which at most moves a non-orientable seam. Each flip turns
+// an uncertified edge into a certified one, so there are at most as many flips as uncertified
+// edges (38 of 3 700 on the bunny at 2 hops; the sides of a flipped quad are queued again).
+// Cost: O(F) for the stars plus O(degree) per uncertified edge.
+void flip_uncertified_edges(std::vector<Triangle>& tris, const std::vector<Vec3>& pos, const SiteAdjacency& adjacency,
+                            SiteFacesDiagnostics& diag) {
+  const std::size_t m = pos.size();
+  auto witnesses = [&](index_t x, index_t y) -> std::uint32_t {
+    const std::size_t k = adjacency.find(x, y);
+    return k == SIZE_MAX ? 0 : adjacency.witnesses[k];
+  };
+  std::vector<std::vector<index_t>> star(m);
+  for (std::size_t t = 0; t < tris.size(); ++t)
+    for (const index_t v : tris[t]) star[v].push_back(static_cast<index_t>(t));
+  // Triangles on edge (x, y): the common entries of the two stars (at most 2 on a manifold edge).
+  auto on_edge = [&](index_t x, index_t y, index_t out[2]) {
+    int cnt = 0;
+    for (const index_t t : star[x])
+      if (std::find(star[y].begin(), star[y].end(), t) != star[y].end()) {
+        if (cnt < 2) out[cnt] = t;
+        ++cnt;
+      }
+    return cnt;
+  };
+  std::vector<std::pair<index_t, index_t>> work;
+  for (const Triangle& t : tris)
+    for (int e = 0; e < 3; ++e) {
+      const index_t x = t[e], y = t[(e + 1) % 3];
+      if (x < y && adjacency.find(x, y) == SIZE_MAX) work.emplace_back(x, y);
+    }
+  // Sorted so that the flips do not depend on the triangles' order (each edge is listed twice).
+  std::sort(work.begin(), work.end());
+  work.erase(std::unique(work.begin(), work.end()), work.end());
+  std::reverse(work.begin(), work.end());  // popped from the back: ascending order
+  while (!work.empty()) {
+    const auto [x, y] = work.back();
+    work.pop_back();
+    if (adjacency.find(x, y) != SIZE_MAX) continue;
+    index_t on[2];
+    if (on_edge(x, y, on) != 2) continue;
+    // t0 = (a, b, c) in its cyclic order, t1 the other triangle on (a, b) with apex d.
+    const Triangle t0 = tris[on[0]];
+    int k = 0;
+    while (!((t0[k] == x || t0[k] == y) && (t0[(k + 1) % 3] == x || t0[(k + 1) % 3] == y))) ++k;
+    const index_t a = t0[k], b = t0[(k + 1) % 3], c = t0[(k + 2) % 3];
+    index_t d = invalid_index;
+    for (const index_t v : tris[on[1]])
+      if (v != a && v != b) d = v;
+    if (d == invalid_index || d == c) continue;
+    const std::uint32_t wcd = witnesses(c, d);
+    if (wcd == 0) continue;
+    const std::uint32_t weakest = std::min({witnesses(a, c), witnesses(b, c), witnesses(a, d), witnesses(b, d)});
+    if (wcd < weakest) continue;
+    index_t cd_on[2];
+    if (on_edge(c, d, cd_on) != 0) continue;
+    const Vec3 &pa = pos[a], &pb = pos[b], &pc = pos[c], &pd = pos[d];
+    const Vec3 area = (pd - pa).cross(pb - pa) + (pb - pa).cross(pc - pa);  // twice that of the loop a, d, b, c
+    if (!((pd - pa).cross(pc - pa).dot(area) > 0 && (pb - pd).cross(pc - pd).dot(area) > 0)) continue;
+    const index_t i0 = on[0], i1 = on[1];
+    tris[i0] = {a, d, c};
+    tris[i1] = {d, b, c};
+    star[b].erase(std::find(star[b].begin(), star[b].end(), i0));
+    star[d].push_back(i0);
+    star[a].erase(std::find(star[a].begin(), star[a].end(), i1));
+    star[c].push_back(i1);
+    ++diag.uncertified_flips;
+    for (const auto& [u, v] : {std::pair{a, c}, std::pair{b, c}, std::pair{a, d}, std::pair{b, d}})
+      if (adjacency.find(u, v) == SIZE_MAX) work.emplace_back(std::min(u, v), std::max(u, v));
+  }
+}
+
 }  // namespace
 
 SiteMesh site_faces(const PointView& points, std::span<const float> normals, const SiteAdjacency& adjacency,
@@ -675,6 +765,9 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
 
   // ---- 3c. isolated sites ----
   absorb_isolated_sites(tris, pos, cand, cand_off, diag);
+
+  // ---- 3d. chords the umbrellas chose over a certified pair ----
+  flip_uncertified_edges(tris, pos, adjacency, diag);
 
   // ---- 4. orientation, loops, output in point indices ----
   const OrientationReport orep = orient_triangles(tris);

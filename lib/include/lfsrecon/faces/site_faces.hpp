@@ -36,6 +36,11 @@
 //    Sites still in no triangle are then absorbed without changing the topology: into the
 //    triangle of their 2-ring they lie over (1-to-3 split), else onto the boundary edge they lie
 //    beyond (one new triangle); see absorb_isolated_sites in site_faces.cpp.
+//    Last, an edge whose regions do not touch (a 2-ring candidate) is flipped to the other diagonal
+//    of its quad when that pair is certified by at least as many witness edges as the quad's
+//    weakest side, i.e. is no corner contact: where the sites are sparser than the surface is
+//    thin, the umbrellas join a front site to a back site by a chord through the part, over a rim
+//    pair whose regions share a long interface (the bunny's ear tip); see flip_uncertified_edges.
 // 4. Orientation by BFS per component; a non-orientable component (Möbius) is reported and left
 //    valid. Boundary loops are traced on the result.
 // Triangles use point indices. Complexity: O(sum over sites of d^2) for umbrellas (d = 2-ring
@@ -80,6 +85,7 @@ struct SiteFacesDiagnostics {
   std::size_t interior_loops = 0;
   std::size_t pinch_triangles_removed = 0;
   std::size_t sites_absorbed = 0;         ///< isolated sites put into a triangle (split) or onto a boundary edge
+  std::size_t uncertified_flips = 0;      ///< chords no region interface witnesses flipped to their quad's certified diagonal
   std::size_t components = 0;
   std::size_t non_orientable_components = 0;
   std::size_t isolated_sites = 0;         ///< sites in no triangle (after absorption)
