@@ -140,6 +140,7 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
                  {"truncated_umbrellas", d.faces.truncated_umbrellas}, {"proposed_wedges", d.faces.proposed_wedges},
                  {"open_wedges", d.faces.open_wedges}, {"fill_triangles", d.faces.fill_triangles},
                  {"isolated_sites", d.faces.isolated_sites}, {"sites_absorbed", d.faces.sites_absorbed},
+                 {"uncertified_flips", d.faces.uncertified_flips},
                  {"interior_loops", d.faces.interior_loops}}},
       {"reinsert", {{"inserted", d.reinsert.inserted}, {"boundary_attachments", d.reinsert.boundary_attachments},
                     {"duplicates", d.reinsert.duplicates}, {"locate_failures", d.reinsert.locate_failures},
