@@ -134,9 +134,17 @@ struct Vec {
       // Only instantiated inside process_leaf_avx2. The AVX intrinsic cannot be named in this
       // baseline-target template, and two 128-bit movemasks of the halves cost five more
       // instructions per four candidates (~6% of the cube's kernel), so one vmovmskpd by asm.
+      // Clang checks the asm operand against the template's own (baseline) target and rejects a
+      // 256-bit "x" operand there, so it gets the lane loop (same bits).
+#if defined(__clang__)
+      std::uint64_t bits = 0;
+      for (int i = 0; i < DW; ++i) bits |= static_cast<std::uint64_t>(c[i] != 0) << i;
+      return bits;
+#else
       int r;
       asm("vmovmskpd %1, %0" : "=r"(r) : "x"(c));
       return static_cast<std::uint64_t>(static_cast<unsigned>(r));
+#endif
     }
 #else
     std::uint64_t bits = 0;
