@@ -257,7 +257,7 @@ void merge(const LfsDiagnostics& from, LfsDiagnostics& into) noexcept {
 class PointWorker {
  public:
   PointWorker(const PointView& points, const KnnResult& knn, const Params& p)
-      : points_(points), knn_(knn), p_(p), base_(static_cast<const unsigned char*>(points.data())),
+      : knn_(knn), p_(p), base_(static_cast<const unsigned char*>(points.data())),
         stride_(points.stride_bytes()), f64_(points.scalar_type() == ScalarType::f64) {}
 
   /// Hides the latency of the scattered neighbour reads of a later point.
@@ -724,7 +724,6 @@ class PointWorker {
     }
   }
 
-  const PointView& points_;
   const KnnResult& knn_;
   const Params& p_;
   const unsigned char* base_;

@@ -356,11 +356,14 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     // priorities (8 bytes per point at the pipeline's memory peak) are made again for a repeat.
     subsample = SubsampleResult{};
     adjacency = SiteAdjacency{};
+    // The order's task may still be reading the priorities (seed 0): it is waited for before they
+    // are freed. (Freeing first was a use-after-free found by ASan in CI, and when the task had not
+    // started yet it silently built the order without them: a run-to-run difference in the mesh.)
+    side.wait();
     hop_options.priorities = {};
     voronoi_options.priorities = {};
     release(priorities);
     mesh = runner.run(7, [&] {
-      side.wait();
       return detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
                                               lfs.normals, lfs.is_boundary, std::move(order), false);
     });
