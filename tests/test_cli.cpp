@@ -302,6 +302,11 @@ TEST(Cli, ReportHasPerStageMemoryAndTheCountsOfEveryStage) {
   // Long sides (triangles bridging the sample) are counted, and rare on a clean disk.
   ASSERT_TRUE(d.contains("long_sides") && d["long_sides"].is_number_unsigned()) << d.dump();
   EXPECT_LE(50 * d["long_sides"].get<std::size_t>(), 3 * j["triangles"].get<std::size_t>());
+  // The final mesh's topology checks: one disk, its rim flagged as boundary by the φ stage.
+  ASSERT_TRUE(d.contains("mesh_components") && d.contains("split_components") && d.contains("unflagged_loops")) << d.dump();
+  EXPECT_EQ(d["mesh_components"], 1);
+  EXPECT_EQ(d["split_components"], 0);
+  EXPECT_EQ(d["unflagged_loops"], 0);
   EXPECT_EQ(j["output"], path("counts.ply"));
   // A clean disk: the warnings list is there, and empty.
   ASSERT_TRUE(j.contains("warnings") && j["warnings"].is_array()) << j.dump();

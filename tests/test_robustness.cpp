@@ -13,7 +13,9 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <numbers>
@@ -23,6 +25,7 @@
 
 #include "lfsrecon/core/error.hpp"
 #include "lfsrecon/eval/mesh_topology.hpp"
+#include "lfsrecon/io/point_cloud_io.hpp"
 #include "lfsrecon/mesh/reconstruct.hpp"
 #include "lfsrecon/sample/lattice.hpp"
 #include "lfsrecon/sample/surface_sample.hpp"
@@ -877,5 +880,89 @@ void expect_fold_left_out_without_a_handle(double dihedral) {
 
 TEST(Robustness, Crease10DegreesLeavesTheFoldOutWithoutAHandle) { expect_fold_left_out_without_a_handle(10.0); }
 TEST(Robustness, Crease20DegreesLeavesTheFoldOutWithoutAHandle) { expect_fold_left_out_without_a_handle(20.0); }
+
+// n area-uniform random points on a triangle mesh (splitmix64 hashes of seed and index).
+Pts uniform_mesh_sample(const lfsrecon::TriangleMesh& m, std::size_t n, std::uint64_t seed) {
+  auto vertex = [&](index_t v) { return Vec3(m.vertices[3 * std::size_t{v}], m.vertices[3 * std::size_t{v} + 1], m.vertices[3 * std::size_t{v} + 2]); };
+  std::vector<double> cumulative(m.triangle_count());
+  double area = 0;
+  for (std::size_t t = 0; t < m.triangle_count(); ++t) {
+    const Vec3 a = vertex(m.triangles[3 * t]), b = vertex(m.triangles[3 * t + 1]), c = vertex(m.triangles[3 * t + 2]);
+    area += 0.5 * (b - a).cross(c - a).norm();
+    cumulative[t] = area;
+  }
+  Pts p;
+  const std::uint64_t id = seed * 0x100000000ULL;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t t = std::min<std::size_t>(
+        m.triangle_count() - 1,
+        static_cast<std::size_t>(std::lower_bound(cumulative.begin(), cumulative.end(), hash01(id + 3 * i) * area) - cumulative.begin()));
+    double s1 = hash01(id + 3 * i + 1), s2 = hash01(id + 3 * i + 2);
+    if (s1 + s2 > 1) {
+      s1 = 1 - s1;
+      s2 = 1 - s2;
+    }
+    const Vec3 a = vertex(m.triangles[3 * t]), b = vertex(m.triangles[3 * t + 1]), c = vertex(m.triangles[3 * t + 2]);
+    p.add(a + s1 * (b - a) + s2 * (c - a));
+  }
+  return p;
+}
+
+// A 70 000-point area-uniform sample of the Stanford bunny mesh (meshes/bunny00.off of the scan
+// data, see test_scans.cpp: LFSRECON_SCAN_DATA, default /tmp/cgal/data; =skip skips). At 2 hops
+// the faces stage meshes a piece of the surface as a component of its own, and the reinsertion
+// leaves a hole where it was cut off; no stage counter notices (measured 2026-12-21 before the
+// final mesh's checks: 2 components, 1 boundary loop, faces.interior_loops 0, long sides 0.3%, no
+// warning, and adaptive_hops kept this mesh; seeds 31-45 at 70 000 points: 2 such splits). The
+// checks (diagnostics split_components: many graph edges between two mesh components) name it, and
+// make an adaptive run from 2 hops refine to 1, where the bunny is one closed surface.
+TEST(Robustness, UniformBunnySampleIsNotMeshedApart) {
+  const char* env = std::getenv("LFSRECON_SCAN_DATA");
+  const std::string dir = env && *env ? std::string(env) : std::string("/tmp/cgal/data");
+  if (dir == "skip") GTEST_SKIP() << "LFSRECON_SCAN_DATA=skip";
+  const std::string path = dir + "/meshes/bunny00.off";
+  if (!std::filesystem::exists(path))
+    FAIL() << "scan data missing: " << path << " (tools/fetch_scan_data.sh, or LFSRECON_SCAN_DATA=skip)";
+  const Pts p = uniform_mesh_sample(lfsrecon::read_mesh(path), 70000, 33);
+
+  lfsrecon::ReconstructOptions two;
+  two.hops = 2;
+  two.adaptive_hops = false;
+  const Outcome y = run(p, two);
+  expect_valid(y, p.view());
+  EXPECT_EQ(y.t.components, 2u) << describe(y);
+  EXPECT_EQ(y.r.diagnostics.mesh_components, 2u);
+  EXPECT_EQ(y.r.diagnostics.split_components, 1u);
+  bool warned = false;
+  for (const std::string& w : y.r.warnings) warned = warned || w.find("diagnostics split_components") != std::string::npos;
+  EXPECT_TRUE(warned);
+
+  two.adaptive_hops = true;
+  const Outcome x = run(p, two);
+  expect_valid(x, p.view());
+  expect_topology(x, 2, 0, true);
+  EXPECT_EQ(x.r.diagnostics.hops_used, 1u) << describe(x);
+  EXPECT_EQ(x.r.diagnostics.split_components, 0u);
+  EXPECT_EQ(x.r.diagnostics.unflagged_loops, 0u);
+  EXPECT_TRUE(x.r.warnings.empty()) << x.r.warnings.front();
+}
+
+// The final mesh's checks are named by the warnings (pure function of the diagnostics).
+TEST(Robustness, SplitComponentsAndUnflaggedLoopsAreWarned) {
+  lfsrecon::ReconstructDiagnostics d;
+  d.points = 1000;
+  d.hops_used = 2;
+  EXPECT_TRUE(lfsrecon::result_warnings(d, 1000, 2000).empty());
+  d.split_components = 1;
+  std::vector<std::string> w = lfsrecon::result_warnings(d, 1000, 2000);
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("diagnostics split_components"), std::string::npos) << w[0];
+  d.split_components = 0;
+  d.unflagged_loops = 2;
+  w = lfsrecon::result_warnings(d, 1000, 2000);
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("diagnostics unflagged_loops"), std::string::npos) << w[0];
+  EXPECT_EQ(w[0].rfind("2 boundary loops", 0), 0u) << w[0];
+}
 
 }  // namespace

@@ -13,6 +13,8 @@
 #include <functional>
 #include <limits>
 #include <span>
+#include <utility>
+#include <vector>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -95,6 +97,95 @@ std::size_t long_sides(const PointView& points, std::span<const double> phi, dou
         return count;
       },
       std::plus<>());
+}
+
+// Topology checks on the final mesh (working indices) that no stage's own counters make: O(n + t +
+// |E|): one union-find pass over the triangles (sequential), one scan of the graph's rows comparing
+// two labels per edge (parallel), and the boundary loops' flags.
+//  - split_components: the mesh separates what the neighbourhood graph connects. Mesh components
+//    (through shared vertices) are grouped by the graph edges between them; a pair of components
+//    counts as connected only with at least kMinCrossEdges graph edges between them, because a
+//    single edge across a gap between two scanned pieces is noise, not a surface (measured: 1 such
+//    edge on hippo1.ply, meshed as separate pieces). Measured where the mesh is wrong: 465 edges
+//    between a bunny00 ear tip (120 vertices, 1e5-point uniform sample, 2 hops) split off as its own
+//    closed component and the rest, 140 on triceratops (63 vertices), 430 on cube.pwn (999).
+//    Tiny components are not ignored: a wrong split is often a small piece (the two above).
+//  - unflagged_loops: boundary loops of the mesh on which fewer than a quarter of the vertices carry
+//    the φ stage's boundary flag: a hole without boundary evidence (the faces stage's
+//    interior_loops is the same idea on the site mesh, with half of the sites; the final loop runs
+//    through every point, whose flags are sparser). Measured shares: 0.17 on the one hole of bull
+//    (a closed surface), 0-0.15 on camel's 9 wrong loops; true boundaries of scans 0.41 (hippo2),
+//    0.49 (hippo1) on the libcgal-demo scans.
+struct MeshChecks {
+  std::size_t components = 0;
+  std::size_t split_components = 0;
+  std::size_t unflagged_loops = 0;
+};
+constexpr std::size_t kMinCrossEdges = 8;
+
+MeshChecks check_mesh(const CsrGraph& graph, std::span<const index_t> triangles,
+                      const std::vector<std::vector<index_t>>& loops, std::span<const std::uint8_t> is_boundary) {
+  MeshChecks c;
+  const std::size_t n = graph.vertex_count();
+  if (n == 0 || triangles.empty()) return c;
+  std::vector<index_t> parent(n);
+  for (std::size_t v = 0; v < n; ++v) parent[v] = static_cast<index_t>(v);
+  auto find = [&](index_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];  // path halving
+    return v;
+  };
+  auto unite = [&](index_t a, index_t b) {
+    a = find(a);
+    b = find(b);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);
+  };
+  std::vector<std::uint8_t> used(n, 0);
+  for (std::size_t t = 0; 3 * t < triangles.size(); ++t) {
+    unite(triangles[3 * t], triangles[3 * t + 1]);
+    unite(triangles[3 * t], triangles[3 * t + 2]);
+    for (std::size_t k = 0; k < 3; ++k) used[triangles[3 * t + k]] = 1;
+  }
+  // label[v]: the root of v's mesh component. Graph edges between two components (both ends
+  // vertices of the mesh: unused points are not part of what the mesh could have joined) are few
+  // on any mesh; they are collected as label pairs and counted per pair.
+  std::vector<index_t> label(n);
+  for (std::size_t v = 0; v < n; ++v) label[v] = find(static_cast<index_t>(v));
+  for (std::size_t v = 0; v < n; ++v) c.components += used[v] && label[v] == v;
+  // The graph scan (12 entries per point) is most of the work: rows in fixed blocks in parallel,
+  // each block's pairs in its own list, concatenated and sorted (the same pairs for any thread
+  // count). Measured, 2e5-point torus: check_mesh was 1.3% of the pipeline's instructions, all
+  // sequential, before this scan was split.
+  using Pair = std::pair<index_t, index_t>;
+  constexpr std::size_t kRowsPerBlock = 16384;
+  std::vector<std::vector<Pair>> block_cross((n + kRowsPerBlock - 1) / kRowsPerBlock);
+  tbb::parallel_for(std::size_t{0}, block_cross.size(), [&](std::size_t b) {
+    for (std::size_t u = b * kRowsPerBlock, end = std::min(n, u + kRowsPerBlock); u < end; ++u)
+      if (used[u])
+        for (const index_t v : graph.neighbours_of(u))
+          if (v > u && used[v] && label[u] != label[v])
+            block_cross[b].emplace_back(std::min(label[u], label[v]), std::max(label[u], label[v]));
+  });
+  std::vector<Pair> cross;
+  for (const auto& b : block_cross) cross.insert(cross.end(), b.begin(), b.end());
+  std::sort(cross.begin(), cross.end());
+  std::size_t groups = c.components;
+  for (std::size_t i = 0, j = 0; i < cross.size(); i = j) {
+    while (j < cross.size() && cross[j] == cross[i]) ++j;
+    if (j - i < kMinCrossEdges) continue;
+    const index_t a = find(cross[i].first), b = find(cross[i].second);
+    if (a != b) {
+      parent[std::max(a, b)] = std::min(a, b);
+      --groups;
+    }
+  }
+  c.split_components = c.components - groups;
+  if (!is_boundary.empty())
+    for (const auto& loop : loops) {
+      std::size_t flagged = 0;
+      for (const index_t v : loop) flagged += is_boundary[v] != 0;
+      c.unflagged_loops += 4 * flagged < loop.size();
+    }
+  return c;
 }
 
 // Frees a vector's storage now (clear() keeps the capacity).
@@ -295,8 +386,9 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   // Steps 3-7; repeated with one hop less while the faces stage reports the sites too sparse for
   // the surface somewhere: open loops without boundary evidence, or sites no umbrella took (the
   // bunny's ears and the kitten's handle at 3 hops; never on the fixtures, where both are 0), or
-  // while the final mesh has many sides that are no graph edge (below). A repeat frees the
-  // previous round's results before it builds new ones.
+  // while the final mesh has many sides that are no graph edge, separates what the graph connects
+  // or has holes without boundary evidence (below, check_mesh). A repeat frees the previous
+  // round's results before it builds new ones.
   SubsampleResult subsample;
   GraphVoronoi voronoi;
   SiteAdjacency adjacency;
@@ -375,7 +467,16 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     // kitten; the icosphere 28% at 3 hops, 26% at 2, 0 at 1 (its exact triangulation). Above 2%,
     // a finer subsample is tried, down to 1 hop; the last mesh is kept.
     out.diagnostics.long_sides = long_sides(points, lfs.phi, options.graph.c, mesh.mesh.triangles);
-    if (!may_refine || 50 * out.diagnostics.long_sides <= mesh.mesh.triangles.size()) break;
+    const MeshChecks checks = check_mesh(graph.graph, mesh.mesh.triangles, mesh.boundary_loops, lfs.is_boundary);
+    out.diagnostics.mesh_components = checks.components;
+    out.diagnostics.split_components = checks.split_components;
+    out.diagnostics.unflagged_loops = checks.unflagged_loops;
+    // A mesh that separates what the graph connects, or has holes without boundary evidence (see
+    // check_mesh), is refined the same way (the bunny00 sample's split-off ear tip at 2 hops is
+    // whole at 1). As for long sides, the last mesh is kept even where 1 hop is no better
+    // (radar.xyz: split at 3 hops and at 1); it is warned of either way.
+    const bool wrong_topology = checks.split_components > 0 || checks.unflagged_loops > 0;
+    if (!may_refine || (50 * out.diagnostics.long_sides <= mesh.mesh.triangles.size() && !wrong_topology)) break;
   }
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
@@ -494,6 +595,18 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
                 "): triangles that bridge the sample, as left by a sample too sparse for its curvature, noise or "
                 "features sharper than the sampling resolves");
   }
+  if (d.split_components > 0)
+    w.push_back(std::to_string(d.split_components) + " component" + (d.split_components == 1 ? "" : "s") +
+                " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; "
+                "subsample at " + std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
+                "): pieces of one surface meshed apart, as left by parts thinner than the subsample resolves, "
+                "or separate surfaces closer than the sample's spacing");
+  if (d.unflagged_loops > 0)
+    w.push_back(std::to_string(d.unflagged_loops) + " boundary loop" + (d.unflagged_loops == 1 ? "" : "s") +
+                " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; "
+                "subsample at " + std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
+                "): holes the reinsertion left or kept open, as left by undersampling, noise or features sharper "
+                "than the sampling resolves");
   if (input_points > 0 && 200 * lost > input_points) {
     w.push_back(share(lost) + ", duplicates not counted, are no vertex of the mesh (diagnostics unused_points, "
                 "non_finite, outliers, degenerate): non-finite coordinates, outliers, points with a degenerate "

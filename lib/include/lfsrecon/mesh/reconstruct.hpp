@@ -63,7 +63,9 @@ struct ReconstructOptions {
   /// When the faces stage finds the sites too sparse for the surface (interior loops, or isolated
   /// sites it had to absorb), subsample again with one hop less (down to 1) and redo the stages up
   /// to the faces; when more than 2% of the final mesh's triangle sides are no graph edge
-  /// (diagnostics long_sides), the same from the subsample to the reinsertion.
+  /// (diagnostics long_sides), or the final mesh separates what the neighbourhood graph connects
+  /// (split_components) or has holes without boundary flags (unflagged_loops), the same from the
+  /// subsample to the reinsertion.
   bool adaptive_hops = true;
   SiteAdjacencyOptions adjacency{};
   SiteFacesOptions faces{};
@@ -93,6 +95,14 @@ struct ReconstructDiagnostics {
   /// meshes of the fixtures; a large share means triangles that bridge the sample (a site mesh too
   /// coarse for the surface, noise, undersampling). Above 2% adaptive_hops refines the subsample.
   std::size_t long_sides = 0;
+  std::size_t mesh_components = 0;   ///< components of the final mesh (through shared vertices)
+  /// Components of the final mesh beyond the groups that the neighbourhood graph joins (a pair of
+  /// components joins when >= 8 graph edges run between them): the mesh separated one surface.
+  /// 0 on correct meshes; above 0 adaptive_hops refines the subsample.
+  std::size_t split_components = 0;
+  /// Boundary loops of the final mesh with fewer than a quarter of their vertices flagged as
+  /// boundary by the φ stage: holes without boundary evidence. Above 0 adaptive_hops refines.
+  std::size_t unflagged_loops = 0;
   LfsDiagnostics lfs;
   NeighbourhoodGraphDiagnostics graph;
   SubsampleDiagnostics subsample;
@@ -115,7 +125,8 @@ struct Reconstruction {
   /// What the caller should know before trusting this mesh, one sentence each (empty when nothing
   /// is suspicious; measured empty on seven fixture shapes, 20k blue-noise points with normal noise
   /// up to 1 spacing (the sphere up to 1.5), and on the bunny and kitten scans): holes the sample does not explain, subsample sites left unmeshed,
-  /// triangles that bridge the sample,
+  /// triangles that bridge the sample, mesh components the neighbourhood graph connects, holes
+  /// without boundary flags,
   /// input points that are not vertices of the mesh. Each names its count and the diagnostics
   /// field it comes from. See result_warnings.
   std::vector<std::string> warnings;
@@ -130,7 +141,8 @@ struct Reconstruction {
 /// a unit sphere moved to 1e15, where a double's step is 0.125); more than 0.5% of the points
 /// unused, merged duplicates not counted (the fixtures leave at most 0.11%
 /// out, at 1 spacing of noise); more than 2% of the sides of the mesh's `triangles` triangles
-/// longer than the graph's reach (long_sides; skipped when `triangles` is 0).
+/// longer than the graph's reach (long_sides; skipped when `triangles` is 0); split_components > 0;
+/// unflagged_loops > 0.
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& diagnostics, std::size_t input_points,
                                          std::size_t triangles = 0);
 
