@@ -561,13 +561,13 @@ Reconstruction reconstruct(std::vector<double>&& xyz, const ReconstructOptions& 
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::size_t input_points, std::size_t triangles) {
   std::vector<std::string> w;
   const SiteFacesDiagnostics& f = d.faces;
+  const std::string at_hops = "subsample at " + std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s");
   // unused counts every input point that is no vertex of the mesh; merged duplicates lie on a
   // vertex and lose nothing, so they do not count here.
   const std::size_t lost = d.unused - std::min(d.unused, d.duplicates);
   if (f.interior_loops > 0)
     w.push_back(std::to_string(f.interior_loops) + " boundary loop" + (f.interior_loops == 1 ? "" : "s") +
-                " of the mesh where the sample shows no boundary (diagnostics faces.interior_loops; subsample at " +
-                std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
+                " of the mesh where the sample shows no boundary (diagnostics faces.interior_loops; " + at_hops +
                 "): holes the local rules could not close, as left by noise larger than the spacing, "
                 "undersampling or features sharper than the sampling resolves");
   // Sites without triangles are harmless where the reinsertion covers their surface (measured:
@@ -590,21 +590,20 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
     char pct[32];
     std::snprintf(pct, sizeof pct, "%.1f", 100.0 * static_cast<double>(d.long_sides) / static_cast<double>(3 * triangles));
     w.push_back(std::to_string(d.long_sides) + " of " + std::to_string(3 * triangles) + " triangle sides (" + pct +
-                "%) are longer than the neighbourhood graph's reach c max(phi) (diagnostics long_sides; subsample at " +
-                std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
+                "%) are longer than the neighbourhood graph's reach c max(phi) (diagnostics long_sides; " + at_hops +
                 "): triangles that bridge the sample, as left by a sample too sparse for its curvature, noise or "
                 "features sharper than the sampling resolves");
   }
   if (d.split_components > 0)
     w.push_back(std::to_string(d.split_components) + " component" + (d.split_components == 1 ? "" : "s") +
-                " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; "
-                "subsample at " + std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
+                " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; " +
+                at_hops +
                 "): pieces of one surface meshed apart, as left by parts thinner than the subsample resolves, "
                 "or separate surfaces closer than the sample's spacing");
   if (d.unflagged_loops > 0)
     w.push_back(std::to_string(d.unflagged_loops) + " boundary loop" + (d.unflagged_loops == 1 ? "" : "s") +
-                " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; "
-                "subsample at " + std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s") +
+                " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; " +
+                at_hops +
                 "): holes the reinsertion left or kept open, as left by undersampling, noise or features sharper "
                 "than the sampling resolves");
   if (input_points > 0 && 200 * lost > input_points) {
