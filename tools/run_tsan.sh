@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Builds the threaded tests with ThreadSanitizer (LFSRECON_SANITIZE=thread) in build-tsan/ and runs
 # them with TBB's worker threads: determinism (thread counts, concurrent reconstructions,
-# cancellation), knn, lfs and the mesh pipeline. A data race fails the run (halt_on_error: exit
-# code 66); so does a failing test.
+# cancellation), knn, lfs, the mesh pipeline, and the CLI's batch mode (test_cli_batch runs the
+# TSan-built `lfsrecon`, several inputs at once on one TBB pool; a report in the child exits it
+# with 66 and fails the test: with the priorities race put back, 3 of 3 runs failed). A data race
+# fails the run (halt_on_error: exit code 66); so does a failing test.
 #
 # Why an instrumented libtbb: Debian's libtbb is not built with -fsanitize=thread, so TSan cannot
 # see the happens-before edges of task spawn and join inside it and reports every task boundary as
@@ -38,7 +40,8 @@
 # Measured on the 2-core development machine (shared, so a range): libtbb 33-53 s (once; then
 # cached), our tests 160-300 s of build, 140-320 s of tests (test_determinism, the longest, beside
 # the three others; about 160 s in the one-thread mode): 6-10 minutes in all (341-582 s; 545 s
-# from an empty build dir, libtbb included).
+# from an empty build dir, libtbb included). test_cli_batch and the CLI add about 22 s of tests and a
+# minute of build (measured: 283 s in all with libtbb cached).
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -46,7 +49,7 @@ build="$root/build-tsan"
 if [[ $# -gt 0 && $1 != "--" ]]; then build=$1; shift; fi
 [[ ${1:-} == "--" ]] && shift
 jobs=${JOBS:-2}
-tests=(test_determinism test_knn test_lfs test_mesh_pipeline)
+tests=(test_determinism test_knn test_lfs test_mesh_pipeline test_cli_batch)
 
 start=$(date +%s)
 run_env=()
@@ -73,13 +76,13 @@ fi
 
 # RelWithDebInfo: optimised (TSan's slowdown is large at -O0), with line numbers in the reports.
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DLFSRECON_SANITIZE=thread \
-  -DLFSRECON_BUILD_TESTS=ON -DLFSRECON_BUILD_BENCH=OFF -DLFSRECON_BUILD_TOOLS=OFF "${tbb_cmake[@]}" >/dev/null
-ninja -C "$build" -j "$jobs" "${tests[@]}"
+  -DLFSRECON_BUILD_TESTS=ON -DLFSRECON_BUILD_BENCH=OFF -DLFSRECON_BUILD_TOOLS=ON "${tbb_cmake[@]}" >/dev/null
+ninja -C "$build" -j "$jobs" "${tests[@]}" lfsrecon_cli
 
 if [[ $tbb_mode == workers ]]; then
   # Every test must load the instrumented libtbb: with Debian's, every task boundary is a false race.
   want=$(readlink -f "$tbb_prefix/lib/libtbb.so.12")
-  for t in "${tests[@]}"; do
+  for t in "${tests[@]}" ../bin/lfsrecon; do
     got=$(ldd "$build/tests/$t" | awk '$1 == "libtbb.so.12" { print $3 }')
     if [[ -z $got || $(readlink -f "$got") != "$want" ]]; then
       echo "run_tsan: $t loads libtbb.so.12 from '${got:-nowhere}', not the instrumented $want" >&2
@@ -135,7 +138,7 @@ run_one() {
 status=0
 run_one test_determinism "$@" &
 pid=$!
-for t in test_knn test_lfs test_mesh_pipeline; do run_one "$t" "$@" || status=1; done
+for t in test_knn test_lfs test_mesh_pipeline test_cli_batch; do run_one "$t" "$@" || status=1; done
 wait $pid || status=1
 echo "run_tsan: total $(($(date +%s) - start)) s"
 exit $status
