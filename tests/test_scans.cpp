@@ -5,7 +5,7 @@
 // source's faces) and lie within 1 spacing of it both ways; the kitten must be closed with genus 1.
 //
 // Data: the folder named by LFSRECON_SCAN_DATA (default /tmp/cgal/data), holding
-// meshes/bunny00.off and points_3/kitten.xyz; `tools/fetch_scan_data.sh` puts them there. Without
+// meshes/bunny00.off, points_3/kitten.xyz and points_3/sphere_20k.xyz (a noisy sphere scan); `tools/fetch_scan_data.sh` puts them there. Without
 // the data every test FAILS saying so, unless LFSRECON_SCAN_DATA=skip (then they are skipped).
 // Each scan is reconstructed once per option set and shared by the tests (about 8 s in Release).
 #include <gtest/gtest.h>
@@ -31,11 +31,13 @@ std::string data_dir() {
 bool skip_requested() { return data_dir() == "skip"; }
 std::string bunny_path() { return data_dir() + "/meshes/bunny00.off"; }
 std::string kitten_path() { return data_dir() + "/points_3/kitten.xyz"; }
+std::string noisy_sphere_path() { return data_dir() + "/points_3/sphere_20k.xyz"; }
 
 std::string missing_data_message(const std::string& path) {
   return "scan data missing: " + path +
          " not found. Fetch it with `tools/fetch_scan_data.sh " + data_dir() +
-         "` (apt-get download libcgal-demo, extracts meshes/bunny00.off and points_3/kitten.xyz), or point "
+         "` (apt-get download libcgal-demo, extracts meshes/bunny00.off, points_3/kitten.xyz and "
+         "points_3/sphere_20k.xyz), or point "
          "LFSRECON_SCAN_DATA at a folder holding them, or set LFSRECON_SCAN_DATA=skip to skip these tests.";
 }
 
@@ -134,7 +136,7 @@ void expect_closed_genus_one(const ScanRun& r) {
 
 TEST(ScanData, Present) {
   if (skip_requested()) GTEST_SKIP() << "LFSRECON_SCAN_DATA=skip";
-  for (const std::string& p : {bunny_path(), kitten_path()})
+  for (const std::string& p : {bunny_path(), kitten_path(), noisy_sphere_path()})
     EXPECT_TRUE(std::filesystem::exists(p)) << missing_data_message(p);
 }
 
@@ -258,6 +260,32 @@ TEST(FineSubsample, KittenClosedGenusOneAllPointsUsed) {
   expect_manifold(r);
   expect_all_points_one_component(r);
   expect_closed_genus_one(r);
+}
+
+// A noisy scan (points_3/sphere_20k.xyz: 21 000 points of a unit sphere with noise of about a
+// spacing): at 1 hop the mesh falls apart (measured 2026-12-21: 108 components, 83 loops; the
+// graph joins them all: split_components 107, unflagged_loops 83), at 3 hops it is one component
+// with 2 loops. The default run, which refines from 3 hops down while a round shows defects,
+// used to keep the 1-hop mesh as the last; it now keeps the round with the fewest defects (at
+// most half of the finer one's, and no more than 0.5% more points unused), and still warns.
+TEST(NoisySphereScan, AdaptiveRunKeepsTheRoundWithFewerDefects) {
+  REQUIRE_SCAN(noisy_sphere_path());
+  const ScanRun& fine = scan(noisy_sphere_path(), false, Variant{1, true});
+  const ScanRun& r = scan(noisy_sphere_path(), false, kDefault);
+  expect_manifold(r);
+  const auto defects = [](const ScanRun& x) {
+    return x.rec.diagnostics.split_components + x.rec.diagnostics.unflagged_loops;
+  };
+  EXPECT_GT(defects(fine), 20u) << "the 1-hop mesh is no longer broken: pick a harder scan";
+  EXPECT_LE(2 * defects(r), defects(fine));
+  EXPECT_EQ(r.eval.topology.components, 1u);
+  EXPECT_LE(r.eval.topology.boundary_loops, 2u);
+  EXPECT_GT(r.rec.diagnostics.hops_used, 1u);
+  EXPECT_LE(r.rec.diagnostics.unused, fine.rec.diagnostics.unused + r.cloud.size() / 200);
+  // What is left is warned of: the loops have no boundary flags.
+  bool warned = false;
+  for (const std::string& w : r.rec.warnings) warned = warned || w.find("unflagged_loops") != std::string::npos;
+  EXPECT_EQ(warned, r.rec.diagnostics.unflagged_loops > 0);
 }
 
 }  // namespace

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Fetches the two real scans the tests use (issue 5 §4) from Debian's libcgal-demo package:
-#   DEST/meshes/bunny00.off   (the Stanford bunny, a closed 37 706-vertex mesh)
-#   DEST/points_3/kitten.xyz  (the kitten, 5 210 points with normals)
+# Fetches the three real scans the tests use (issue 5 §4) from Debian's libcgal-demo package:
+#   DEST/meshes/bunny00.off       (the Stanford bunny, a closed 37 706-vertex mesh)
+#   DEST/points_3/kitten.xyz      (the kitten, 5 210 points with normals)
+#   DEST/points_3/sphere_20k.xyz  (a unit sphere, 21 000 points with noise of about a spacing)
 # Idempotent: the .deb is downloaded once into a cache folder (apt-get download, no root needed);
-# only these two files are extracted from the package's data.tar.gz; files already in place (present and
+# only these files are extracted from the package's data.tar.gz; files already in place (present and
 # non-empty) are left alone, freshly extracted ones are checked against the expected sha256.
 # Usage: tools/fetch_scan_data.sh [DEST]
 #   DEST   data folder (default: $LFSRECON_SCAN_DATA, else /tmp/cgal/data) - what tests/test_scans reads
@@ -22,6 +23,7 @@ fi
 declare -A sums=(
   [data/meshes/bunny00.off]=ab651cb04955c161efaeb079035a1e5e1f0e0d1f816a2df67beaea68f393ff2b
   [data/points_3/kitten.xyz]=c66c20136d5b60438ae2cc19c401b2b7c8d61c302336b419834c4a3b5c1e9c19
+  [data/points_3/sphere_20k.xyz]=d886bff22e21caebe602f950b679d29a04259009e80b94f45bb3fb8fe3bf3b1a
 )
 
 have_all=1

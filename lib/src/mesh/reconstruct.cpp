@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <functional>
 #include <limits>
+#include <map>
 #include <span>
 #include <utility>
 #include <vector>
@@ -117,17 +118,36 @@ std::size_t long_sides(const PointView& points, std::span<const double> phi, dou
 //    (a closed surface), 0-0.15 on camel's 9 wrong loops; true boundaries of scans 0.41 (hippo2),
 //    0.49 (hippo1) on the libcgal-demo scans.
 struct MeshChecks {
+  std::size_t unused = 0;  ///< points in no triangle
   std::size_t components = 0;
   std::size_t split_components = 0;
   std::size_t unflagged_loops = 0;
 };
 constexpr std::size_t kMinCrossEdges = 8;
 
+// What a round's final mesh shows of being wrong, for choosing between rounds: `defects` is
+// split_components + unflagged_loops, + 1 when more than 2% of the triangle sides are long (no
+// graph edge: a site mesh too coarse for the surface, whose triangles cut through the solid).
+// Measured share of long sides: <= 0.2% on the 27 fixture meshes (9 shapes, blue-noise, uniform
+// and adaptive samples), 0.07-0.1% on the bunny and kitten; a 162-point icosphere 28% at 3 hops (9
+// sites), 26% at 2, 0 at 1 (its exact triangulation).
+struct RoundScore {
+  std::size_t defects = 0;
+  std::size_t unused = 0;  ///< working points in no triangle
+};
+RoundScore round_score(const ReconstructDiagnostics& d, const MeshChecks& checks, std::size_t triangle_sides) {
+  const bool many_long = 50 * d.long_sides > triangle_sides;
+  return {d.split_components + d.unflagged_loops + (many_long ? 1 : 0), checks.unused};
+}
+
 MeshChecks check_mesh(const CsrGraph& graph, std::span<const index_t> triangles,
                       const std::vector<std::vector<index_t>>& loops, std::span<const std::uint8_t> is_boundary) {
   MeshChecks c;
   const std::size_t n = graph.vertex_count();
-  if (n == 0 || triangles.empty()) return c;
+  if (n == 0 || triangles.empty()) {
+    c.unused = n;
+    return c;
+  }
   std::vector<index_t> parent(n);
   for (std::size_t v = 0; v < n; ++v) parent[v] = static_cast<index_t>(v);
   auto find = [&](index_t v) {
@@ -150,7 +170,10 @@ MeshChecks check_mesh(const CsrGraph& graph, std::span<const index_t> triangles,
   // on any mesh; they are collected as label pairs and counted per pair.
   std::vector<index_t> label(n);
   for (std::size_t v = 0; v < n; ++v) label[v] = find(static_cast<index_t>(v));
-  for (std::size_t v = 0; v < n; ++v) c.components += used[v] && label[v] == v;
+  for (std::size_t v = 0; v < n; ++v) {
+    c.components += used[v] && label[v] == v;
+    c.unused += !used[v];
+  }
   // The graph scan (12 entries per point) is most of the work: rows in fixed blocks in parallel,
   // each block's pairs in its own list, concatenated and sorted (the same pairs for any thread
   // count). Measured, 2e5-point torus: check_mesh was 1.3% of the pipeline's instructions, all
@@ -411,7 +434,10 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     }
   } wait_on_exit{side};
   ReconstructedMesh mesh;
-  for (unsigned hops = options.hops;; --hops) {
+  RoundScore score;  // of the last round that ran to the end
+  // One round of steps 3-7 at `hops`; returns false when it stopped after the faces stage because
+  // that stage already found the sites too sparse (stop_when_sparse: a finer round follows).
+  auto run_round = [&](unsigned hops, bool stop_when_sparse) {
     hop_options.hops = hops;
     out.diagnostics.hops_used = hops;
     subsample = SubsampleResult{};
@@ -433,10 +459,9 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     adjacency = runner.run(5, [&] { return site_adjacency(graph.graph, subsample.sites, voronoi.owner, options.adjacency); });
     site_mesh = runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
     const SiteFacesDiagnostics& fd = site_mesh.diagnostics;
-    const bool may_refine = options.adaptive_hops && hops > 1;
-    if (may_refine && (fd.interior_loops > 0 || fd.sites_absorbed > 0)) {
+    if (stop_when_sparse && (fd.interior_loops > 0 || fd.sites_absorbed > 0)) {
       side.wait();
-      continue;
+      return false;
     }
     out.diagnostics.subsample = subsample.diagnostics;
     out.diagnostics.sites = subsample.sites.size();
@@ -455,28 +480,70 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     hop_options.priorities = {};
     voronoi_options.priorities = {};
     release(priorities);
+    // The final mesh's checks are timed as part of the reinsertion, so that the stage times add
+    // up to the run (they were outside every stage).
+    MeshChecks checks;
     mesh = runner.run(7, [&] {
-      return detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
-                                              lfs.normals, lfs.is_boundary, std::move(order), false);
+      ReconstructedMesh m = detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh,
+                                                             options.reinsert, lfs.normals, lfs.is_boundary, std::move(order), false);
+      out.diagnostics.long_sides = long_sides(points, lfs.phi, options.graph.c, m.mesh.triangles);
+      checks = check_mesh(graph.graph, m.mesh.triangles, m.boundary_loops, lfs.is_boundary);
+      return m;
     });
-    // A site mesh too coarse for the surface (sites a large fraction of the curvature radius apart:
-    // a 162-point icosphere at 3 hops has 9 sites) passes the faces stage's checks but leaves the
-    // reinsertion with triangles that cut through the solid: their sides are far longer than any
-    // graph edge (|uv| > c max(φ(u), φ(v))). Measured share of such sides: <= 0.2% on the 27 fixture
-    // meshes (9 shapes, blue-noise, uniform and adaptive samples), 0.07-0.1% on the bunny and
-    // kitten; the icosphere 28% at 3 hops, 26% at 2, 0 at 1 (its exact triangulation). Above 2%,
-    // a finer subsample is tried, down to 1 hop; the last mesh is kept.
-    out.diagnostics.long_sides = long_sides(points, lfs.phi, options.graph.c, mesh.mesh.triangles);
-    const MeshChecks checks = check_mesh(graph.graph, mesh.mesh.triangles, mesh.boundary_loops, lfs.is_boundary);
     out.diagnostics.mesh_components = checks.components;
     out.diagnostics.split_components = checks.split_components;
     out.diagnostics.unflagged_loops = checks.unflagged_loops;
-    // A mesh that separates what the graph connects, or has holes without boundary evidence (see
-    // check_mesh), is refined the same way (the bunny00 sample's split-off ear tip at 2 hops is
-    // whole at 1). As for long sides, the last mesh is kept even where 1 hop is no better
-    // (radar.xyz: split at 3 hops and at 1); it is warned of either way.
-    const bool wrong_topology = checks.split_components > 0 || checks.unflagged_loops > 0;
-    if (!may_refine || (50 * out.diagnostics.long_sides <= mesh.mesh.triangles.size() && !wrong_topology)) break;
+    score = round_score(out.diagnostics, checks, mesh.mesh.triangles.size());
+    return true;
+  };
+  // Per hop count, the score of its round's final mesh (see round_score); absent: the round
+  // stopped after the faces stage, or did not run.
+  std::map<unsigned, RoundScore> scores;
+  // Steps 3-7, from options.hops down while a round's mesh or site mesh shows the sites too sparse
+  // for the surface somewhere:
+  //  - the faces stage: open loops without boundary evidence, or sites no umbrella took (the bunny's
+  //    ears and the kitten's handle at 3 hops; never on the fixtures, where both are 0); the round
+  //    then stops before the reinsertion;
+  //  - the final mesh (round_score): many sides that are no graph edge (a site mesh too coarse
+  //    for the surface: a 162-point icosphere at 3 hops has 9 sites and cuts through the solid,
+  //    exact at 1 hop), components the graph connects (the bunny00 sample's split-off ear tip at
+  //    2 hops is whole at 1), holes without boundary flags.
+  // A repeat frees the previous round's results before it builds new ones.
+  unsigned hops = options.hops;
+  for (;; --hops) {
+    const bool may_refine = options.adaptive_hops && hops > 1;
+    if (!run_round(hops, may_refine)) continue;
+    scores[hops] = score;
+    if (!may_refine || score.defects == 0) break;
+  }
+  // 1 hop is not always the best: on noisy scans, and where the sample is too sparse for a part of
+  // the surface (parts 2-4 spacings thick), a finer subsample can mesh it worse. So when the last
+  // round still has defects, the coarser rounds that stopped early are finished too, and a coarser
+  // round replaces the finer one kept so far with at most half its defects and at most 0.5% of the
+  // points more unused (the finer mesh is closer to the points, and nothing the user gave is to be
+  // lost). At the default 3 hops that costs up to three more rounds (2 and 3 finished, the best one
+  // again), only on inputs that get a warning anyway; no mesh is held beside another (memory).
+  // Measured on the 59 of 184 libcgal-demo inputs (31 scans, the vertices of 139 meshes, 14
+  // 1e5-point area-uniform samples of meshes) with defects at 3, 2 and 1 hops: 26 meshes change;
+  // against the source meshes' topology (|d chi| + |d loops| + |d components|) 13 get closer, 3
+  // further (parts of many-holed or many-part sources: bones, polygon_mesh, lion), summed 2097 ->
+  // 1912; the noisy sphere scans sphere_20k(_normal).xyz 108 / 104 components and 83 / 77 loops
+  // -> one component, 2 / 0 loops, blobby.xyz 27 -> 2 components; 256 more points unused in all.
+  // Without the unused bound: 37 change, 3974 more points unused (boeing 78% -> 39% used).
+  if (options.adaptive_hops && scores[hops].defects > 0 && hops < options.hops) {
+    const std::size_t unused_slack = points.size() / 200;
+    unsigned best = hops, last = hops;
+    for (unsigned h = hops + 1; h <= options.hops; ++h) {
+      if (!scores.contains(h)) {
+        run_round(h, false);
+        scores[h] = score;
+        last = h;
+      }
+      const RoundScore &c = scores[h], &b = scores[best];
+      if (2 * c.defects <= b.defects && c.unused <= b.unused + unused_slack) best = h;
+      if (scores[best].defects == 0) break;
+    }
+    if (best != last) run_round(best, false);
   }
   out.diagnostics.reinsert = mesh.diagnostics;
   out.orientable = mesh.orientable;
@@ -561,12 +628,15 @@ Reconstruction reconstruct(std::vector<double>&& xyz, const ReconstructOptions& 
 std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::size_t input_points, std::size_t triangles) {
   std::vector<std::string> w;
   const SiteFacesDiagnostics& f = d.faces;
-  const std::string at_hops = "subsample at " + std::to_string(d.hops_used) + " hop" + (d.hops_used == 1 ? "" : "s");
+  auto counted = [](std::size_t count, const char* noun) {  // "1 loop", "2 loops"
+    return std::to_string(count) + " " + noun + (count == 1 ? "" : "s");
+  };
+  const std::string at_hops = "subsample at " + counted(d.hops_used, "hop");
   // unused counts every input point that is no vertex of the mesh; merged duplicates lie on a
   // vertex and lose nothing, so they do not count here.
   const std::size_t lost = d.unused - std::min(d.unused, d.duplicates);
   if (f.interior_loops > 0)
-    w.push_back(std::to_string(f.interior_loops) + " boundary loop" + (f.interior_loops == 1 ? "" : "s") +
+    w.push_back(counted(f.interior_loops, "boundary loop") +
                 " of the mesh where the sample shows no boundary (diagnostics faces.interior_loops; " + at_hops +
                 "): holes the local rules could not close, as left by noise larger than the spacing, "
                 "undersampling or features sharper than the sampling resolves");
@@ -574,7 +644,7 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
   // 1-2 such sites on correct meshes of libcgal-demo's mushroom and three_peaks vertices), so they
   // are named only where points are left out as well.
   if (f.isolated_sites > 0 && 200 * lost > input_points)
-    w.push_back(std::to_string(f.isolated_sites) + " subsample site" + (f.isolated_sites == 1 ? "" : "s") +
+    w.push_back(counted(f.isolated_sites, "subsample site") +
                 " in no triangle of the site mesh (diagnostics faces.isolated_sites): the surface near them is "
                 "covered only by the reinsertion, or not at all");
   auto share = [&](std::size_t count) {  // "count of input_points input points (x.y%)"
@@ -595,14 +665,12 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
                 "features sharper than the sampling resolves");
   }
   if (d.split_components > 0)
-    w.push_back(std::to_string(d.split_components) + " component" + (d.split_components == 1 ? "" : "s") +
-                " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; " +
+    w.push_back(counted(d.split_components, "component") + " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; " +
                 at_hops +
                 "): pieces of one surface meshed apart, as left by parts thinner than the subsample resolves, "
                 "or separate surfaces closer than the sample's spacing");
   if (d.unflagged_loops > 0)
-    w.push_back(std::to_string(d.unflagged_loops) + " boundary loop" + (d.unflagged_loops == 1 ? "" : "s") +
-                " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; " +
+    w.push_back(counted(d.unflagged_loops, "boundary loop") + " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; " +
                 at_hops +
                 "): holes the reinsertion left or kept open, as left by undersampling, noise or features sharper "
                 "than the sampling resolves");

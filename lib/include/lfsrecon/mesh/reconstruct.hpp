@@ -65,7 +65,10 @@ struct ReconstructOptions {
   /// to the faces; when more than 2% of the final mesh's triangle sides are no graph edge
   /// (diagnostics long_sides), or the final mesh separates what the neighbourhood graph connects
   /// (split_components) or has holes without boundary flags (unflagged_loops), the same from the
-  /// subsample to the reinsertion.
+  /// subsample to the reinsertion. When the last round (1 hop) still shows such defects, the
+  /// coarser rounds are finished too, and one with at most half the defects and at most 0.5% of
+  /// the points more unused is kept instead (a finer subsample can mesh noise or thin parts
+  /// worse). Costs up to three more rounds at the default 3 hops, only on inputs that are warned of.
   bool adaptive_hops = true;
   SiteAdjacencyOptions adjacency{};
   SiteFacesOptions faces{};
