@@ -965,4 +965,57 @@ TEST(Robustness, SplitComponentsAndUnflaggedLoopsAreWarned) {
   EXPECT_EQ(w[0].rfind("2 boundary loops", 0), 0u) << w[0];
 }
 
+// A sphere scanned in rings, as a rotating line scanner samples it: the points of a ring `along`
+// apart, the rings `across` apart (ring offsets hashed). The kNN of a point then lie mostly on its
+// own ring, so the PCA plane and the cell see a strongly anisotropic neighbourhood. Measured
+// 2026-12-21, along 0.01: a closed sphere without warnings at across / along = 2, 3 and 5.
+Pts ring_sphere(double along, double across) {
+  Pts c;
+  const int rings = static_cast<int>(std::numbers::pi / across);
+  for (int i = 0; i < rings; ++i) {
+    const double th = (i + 0.5) * std::numbers::pi / rings, r = std::sin(th);
+    const int m = std::max(3, static_cast<int>(2 * std::numbers::pi * r / along));
+    const double offset = hash01(static_cast<std::uint64_t>(i) + 12345);
+    for (int j = 0; j < m; ++j) {
+      const double ph = 2 * std::numbers::pi * (j + offset) / m;
+      c.add(Vec3(r * std::cos(ph), r * std::sin(ph), std::cos(th)));
+    }
+  }
+  return c;
+}
+TEST(Robustness, SphereScannedInRingsFiveTimesSparserAcrossIsClosed) {
+  const Pts p = ring_sphere(0.015, 0.075);
+  const Outcome x = run(p);
+  expect_valid(x, p.view());
+  expect_topology(x, 2, 0, true);
+  EXPECT_EQ(x.used_count, p.size()) << describe(x);
+  EXPECT_TRUE(x.r.warnings.empty()) << x.r.warnings.front();
+}
+
+// Two separate surfaces close to each other: parallel unit squares `gap` spacings apart. Each must
+// be meshed on its own (two components, each a disk with its own boundary loop), never bridged.
+// Measured 2026-12-21 (spacing 0.01, 20 000 points): right at gaps of 2, 4, 6 and 8 spacings;
+// from 6 on without warnings, at 4 the graph joins the squares' rims (boundary points have larger
+// phi) and split_components warns of the two components although they are right.
+Pts parallel_squares(double h, double gap) {
+  Pts s = hex_patch(0, 1, 0, 1, h, 0.3, 21, [](double u, double v) { return Vec3(u, v, 0); });
+  const Pts t = hex_patch(0, 1, 0, 1, h, 0.3, 22, [&](double u, double v) { return Vec3(u, v, gap * h); });
+  s.xyz.insert(s.xyz.end(), t.xyz.begin(), t.xyz.end());
+  return s;
+}
+TEST(Robustness, ParallelSquaresAreMeshedApart) {
+  for (const double gap : {4.0, 8.0}) {
+    const Pts p = parallel_squares(0.02, gap);
+    const Outcome x = run(p);
+    expect_valid(x, p.view());
+    SCOPED_TRACE("gap " + std::to_string(gap));
+    expect_topology(x, 2, 2, true, 2);
+    EXPECT_EQ(x.used_count, p.size());
+    if (gap >= 8.0) {
+      EXPECT_TRUE(x.r.warnings.empty()) << x.r.warnings.front();
+    }
+  }
+}
+
 }  // namespace
+

@@ -664,11 +664,13 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
                 "): triangles that bridge the sample, as left by a sample too sparse for its curvature, noise or "
                 "features sharper than the sampling resolves");
   }
+  // Separate surfaces count too when the graph joins them: two parallel squares 4 spacings apart
+  // are warned of (their rims' larger phi reaches across), 6 apart not (tests/test_robustness.cpp).
   if (d.split_components > 0)
     w.push_back(counted(d.split_components, "component") + " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; " +
                 at_hops +
                 "): pieces of one surface meshed apart, as left by parts thinner than the subsample resolves, "
-                "or separate surfaces closer than the sample's spacing");
+                "or separate surfaces within a few spacings of each other");
   if (d.unflagged_loops > 0)
     w.push_back(counted(d.unflagged_loops, "boundary loop") + " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; " +
                 at_hops +
