@@ -197,6 +197,8 @@ TEST(Robustness, EmptyInput) {
   expect_empty_result(x, 0);
   EXPECT_TRUE(x.r.mesh.vertices.empty());
   EXPECT_TRUE(x.r.phi.empty());
+  ASSERT_EQ(x.r.warnings.size(), 1u);
+  EXPECT_NE(x.r.warnings[0].find("no points"), std::string::npos) << x.r.warnings[0];
 }
 
 TEST(Robustness, OneTwoThreePoints) {

@@ -635,6 +635,9 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
   // unused counts every input point that is no vertex of the mesh; merged duplicates lie on a
   // vertex and lose nothing, so they do not count here.
   const std::size_t lost = d.unused - std::min(d.unused, d.duplicates);
+  // An empty input is no error (empty in, empty out), but an empty file or a wrong element is the
+  // usual cause, so it is named rather than written as an empty mesh in silence.
+  if (input_points == 0) w.push_back("the input holds no points: the mesh is empty");
   if (f.interior_loops > 0)
     w.push_back(counted(f.interior_loops, "boundary loop") +
                 " of the mesh where the sample shows no boundary (diagnostics faces.interior_loops; " + at_hops +

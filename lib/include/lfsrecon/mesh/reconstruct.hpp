@@ -136,7 +136,7 @@ struct Reconstruction {
 };
 
 /// The warnings of a reconstruction of `input_points` points from its diagnostics (pure; O(1)).
-/// Rules: faces.interior_loops > 0 after the subsample was refined as far as adaptive_hops goes
+/// Rules: input_points == 0 (an empty input); faces.interior_loops > 0 after the subsample was refined as far as adaptive_hops goes
 /// (loops without boundary evidence: what a sample too noisy, too sparse or too sharp for its
 /// spacing leaves, e.g. Gaussian noise of 2 spacings on a sphere); faces.isolated_sites > 0 where
 /// points are left out too (the reinsertion covers such sites on correct meshes); more
