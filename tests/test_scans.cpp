@@ -17,6 +17,8 @@
 #include <memory>
 #include <string>
 
+#include <tbb/task_arena.h>
+
 #include "lfsrecon/eval/evaluate.hpp"
 #include "lfsrecon/io/point_cloud_io.hpp"
 #include "lfsrecon/mesh/reconstruct.hpp"
@@ -288,4 +290,18 @@ TEST(NoisySphereScan, AdaptiveRunKeepsTheRoundWithFewerDefects) {
   EXPECT_EQ(warned, r.rec.diagnostics.unflagged_loops > 0);
 }
 
+// The rounds the choice above runs (finished coarser rounds, the kept one again) give the same
+// mesh on one thread as on the default pool.
+TEST(NoisySphereScan, SameMeshOnOneThread) {
+  REQUIRE_SCAN(noisy_sphere_path());
+  const ScanRun& r = scan(noisy_sphere_path(), false, kDefault);
+  Reconstruction one;
+  tbb::task_arena arena(1);
+  arena.execute([&] { one = reconstruct(r.cloud.view()); });
+  EXPECT_EQ(one.diagnostics.hops_used, r.rec.diagnostics.hops_used);
+  EXPECT_EQ(one.mesh.triangles, r.rec.mesh.triangles);
+  EXPECT_EQ(one.boundary_loops, r.rec.boundary_loops);
+}
+
 }  // namespace
+
