@@ -484,8 +484,9 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     // up to the run (they were outside every stage).
     MeshChecks checks;
     mesh = runner.run(7, [&] {
-      ReconstructedMesh m = detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh,
-                                                             options.reinsert, lfs.normals, lfs.is_boundary, std::move(order), false);
+      ReconstructedMesh m =
+          detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
+                                           lfs.normals, lfs.is_boundary, std::move(order), false);
       out.diagnostics.long_sides = long_sides(points, lfs.phi, options.graph.c, m.mesh.triangles);
       checks = check_mesh(graph.graph, m.mesh.triangles, m.boundary_loops, lfs.is_boundary);
       return m;
@@ -667,16 +668,16 @@ std::vector<std::string> result_warnings(const ReconstructDiagnostics& d, std::s
                 "): triangles that bridge the sample, as left by a sample too sparse for its curvature, noise or "
                 "features sharper than the sampling resolves");
   }
-  // Separate surfaces count too when the graph joins them: two parallel squares 4 spacings apart
-  // are warned of (their rims' larger phi reaches across), 6 apart not (tests/test_robustness.cpp).
+  // Separate surfaces count too when the graph joins them. Measured, two parallel squares (20 000
+  // points): 4 spacings apart warned of (their rims' larger phi reaches across), 6 and 8 not.
   if (d.split_components > 0)
-    w.push_back(counted(d.split_components, "component") + " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; " +
-                at_hops +
+    w.push_back(counted(d.split_components, "component") +
+                " of the mesh more than the neighbourhood graph has among them (diagnostics split_components; " + at_hops +
                 "): pieces of one surface meshed apart, as left by parts thinner than the subsample resolves, "
                 "or separate surfaces within a few spacings of each other");
   if (d.unflagged_loops > 0)
-    w.push_back(counted(d.unflagged_loops, "boundary loop") + " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; " +
-                at_hops +
+    w.push_back(counted(d.unflagged_loops, "boundary loop") +
+                " of the mesh along which the sample shows (nearly) no boundary (diagnostics unflagged_loops; " + at_hops +
                 "): holes the reinsertion left or kept open, as left by undersampling, noise or features sharper "
                 "than the sampling resolves");
   if (input_points > 0 && 200 * lost > input_points) {
