@@ -173,19 +173,18 @@ INSTANTIATE_TEST_SUITE_P(Shapes, BoundarySurfaceToMesh,
                                            Shape::saddle),
                          shape_label);
 
-// Known gap (measured 2026-12-13 21:10, seeds 1 / 2, evaluator's folded_faces): a few flaps
-// folded back onto the mesh near the boundary, 2-3 spacings in from it on the disk: disk 2 / 5,
-// annulus 5 / 4, hemisphere 2 / 2, open cylinder 9 / 2, saddle 5 / 4 of about 39 500 faces
-// (closed shapes: 0, asserted above); on 2026-12-14 03:25 (tree changed since; same with and
-// without that session's reinsertion change):
-// disk 3 / 5, annulus 3 / 4, hemisphere 3 / 2, open cylinder 6 / 2, saddle 4 / 4. The boundary refinement halved them on the curved rims
-// (hemisphere 26 / 10, cylinder 23 / 8 before). On 2026-12-18, after that day's reinsertion
-// change (graph edges for attachments, front points splitting boundary chords): disk 1 / 4,
-// annulus 2 / 2, hemisphere 1 / 1, open cylinder 3 / 1, saddle 4 / 4; with the site mesh
-// oriented from its key order (18:40): disk 1 / 4, annulus 2 / 2, hemisphere 2 / 1, open
-// cylinder 3 / 0, saddle 5 / 4.
+// No face folded back onto the mesh (the evaluator's folded_faces: a triangle whose normal is
+// against the surface's, the mesh consistently oriented). History, seeds 1 / 2: on 2026-12-13 a
+// few flaps 2-3 spacings in from the boundary (disk 2 / 5, annulus 5 / 4, hemisphere 2 / 2, open
+// cylinder 9 / 2, saddle 5 / 4 of about 39 500 faces); the boundary refinement and the
+// reinsertion's changes of 2026-12-14 to 12-18 brought them to disk 1 / 4, annulus 2 / 2,
+// hemisphere 2 / 1, open cylinder 3 / 0, saddle 5 / 4. Since 2026-12-21 the reinsertion flips the
+// edge of a folded pair where the quad's other diagonal unfolds it (unfold_edges) and peels a
+// boundary triangle folded over both inner neighbours: 0 on both seeds. On seeds 3-5, not tuned
+// on: 39 -> 3, all on the annulus (seeds 3 / 4: 1 / 2; on seed 4 a two-triangle flap at the inner
+// rim whose outer triangle is an ear, which neither rule takes).
 class BoundaryNoFold : public ::testing::TestWithParam<Shape> {};
-TEST_P(BoundaryNoFold, DISABLED_NoFaceFoldedOverItsNeighbours) {
+TEST_P(BoundaryNoFold, NoFaceFoldedOverItsNeighbours) {
   for (std::uint64_t seed : {1u, 2u}) {
     const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
     ASSERT_TRUE(r.eval.folded_faces.has_value());

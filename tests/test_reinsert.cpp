@@ -280,8 +280,9 @@ TEST(Reinsert, FlipToAnEdgeOfTheNewPointsLinkIsRefused) {
 // The boundary peel reads the local scale (mean interior edge length) of a boundary edge's ends;
 // reinsert_points.cpp computes it only for the vertices on the boundary before the peel and, for
 // an interior apex, from its star when that apex joins the boundary. Here the peel is redone on
-// the unpeeled mesh by the documented rule with the scale of every vertex computed up front, in
-// (triangle, slot) order: the same triangles must go, the kept ones in the same order.
+// the unpeeled mesh by the documented rule (long, obtuse at the apex, or folded over both inner
+// neighbours) with the scale of every vertex computed up front, in (triangle, slot) order: the
+// same triangles must go, the kept ones in the same order.
 std::vector<Triangle> reference_peel(const mt::Sample& s, const std::vector<Triangle>& tris, double peel_degrees) {
   const std::size_t nt = tris.size(), n = s.size();
   std::vector<std::array<index_t, 3>> adj(nt, {lfsrecon::invalid_index, lfsrecon::invalid_index, lfsrecon::invalid_index});
@@ -344,8 +345,18 @@ std::vector<Triangle> reference_peel(const mt::Sample& s, const std::vector<Tria
     const Eigen::Vector3d ex = s.p(x) - s.p(z), ey = s.p(y) - s.p(z);
     const double cos_z = ex.dot(ey) / std::sqrt(ex.squaredNorm() * ey.squaredNorm());
     const double lim = 2.0 * std::max(scale[x], scale[y]);
-    if (!(c.len2 > lim * lim) && !(cos_z < peel_cos)) continue;
     const index_t uyz = adj[t][(k + 1) % 3], uzx = adj[t][(k + 2) % 3];
+    // Folded over both inner neighbours: opposite normals where the two traverse the shared edge
+    // in opposite directions (consistently oriented there).
+    auto normal = [&](index_t f) {
+      return (s.p(tris[f][1]) - s.p(tris[f][0])).cross(s.p(tris[f][2]) - s.p(tris[f][0])).eval();
+    };
+    auto against = [&](index_t u, index_t a, index_t b) {
+      const int ku = slot(u, a, b);
+      return ku >= 0 && tris[u][ku] != a && normal(t).dot(normal(u)) < 0;
+    };
+    const bool folded = against(uyz, y, z) && against(uzx, z, x);
+    if (!(c.len2 > lim * lim) && !(cos_z < peel_cos) && !folded) continue;
     adj[uyz][slot(uyz, y, z)] = lfsrecon::invalid_index;
     adj[uzx][slot(uzx, z, x)] = lfsrecon::invalid_index;
     alive[t] = 0;

@@ -539,6 +539,105 @@ class FlipMesh {
     }
   }
 
+  // Whether the quad (x, y, p) | (y, x, w) may trade (x, y) for (p, w) by the PCA normals alone:
+  // the quad is convex in the plane normal to their (sign-aligned) sum, so the two new triangles
+  // cannot overlap, and each new triangle is within 60 degrees of the normals of its vertices.
+  template <class Normal>
+  bool tangent_flip_ok(index_t x, index_t y, index_t p, index_t w, const Normal& nrm) const {
+    Vec3 n = nrm(x);
+    for (const index_t v : {y, p, w}) n += nrm(v).dot(n) < 0 ? -nrm(v) : nrm(v);
+    if (!(n.norm() > 0)) return false;
+    n.normalize();
+    // Convex quad in the plane normal to n: x, y on opposite sides of p-w and p, w of x-y.
+    auto side = [&](index_t a, index_t b, index_t c) { return (P[b] - P[a]).cross(P[c] - P[a]).dot(n); };
+    if (!(side(p, w, x) * side(p, w, y) < 0) || !(side(x, y, p) * side(x, y, w) < 0)) return false;
+    return new_triangles_follow_normals(x, y, p, w, nrm);
+  }
+  // Each of the flip's new triangles (p, x, w) and (w, y, p) within 60 degrees of the PCA normals
+  // of its vertices.
+  template <class Normal>
+  bool new_triangles_follow_normals(index_t x, index_t y, index_t p, index_t w, const Normal& nrm) const {
+    for (const Triangle& tr : {Triangle{p, x, w}, Triangle{w, y, p}}) {
+      const Vec3 tn = (P[tr[1]] - P[tr[0]]).cross(P[tr[2]] - P[tr[0]]);
+      const double len = tn.norm();
+      if (!(len > 0)) return false;
+      for (const index_t v : tr)
+        if (!(std::fabs(tn.dot(nrm(v))) >= 0.5 * len * nrm(v).norm())) return false;
+    }
+    return true;
+  }
+
+  // Folds left after the flips and repairs: an interior edge whose two triangles (consistently
+  // oriented across it) face opposite ways, a flap turned over onto its neighbour. Measured
+  // 2026-12-21, 20 000-point blue-noise samples, seeds 1 / 2 (evaluator's folded_faces): disk 1 / 4,
+  // annulus 2 / 2, hemisphere 2 / 1, open cylinder 3 / 0, saddle 5 / 4 of ~39 500 triangles, all
+  // within ~3 spacings of the boundary; e.g. on the disk a boundary point 1.1 spacings inside the
+  // rim is the apex of a triangle over the long side (2.3 spacings) of its inner neighbour. Where
+  // trading the edge for the quad's other diagonal passes tangent_flip_ok, both triangles face the
+  // same way again. Each flip removes the fold at its edge; the quad's other edges are checked
+  // again. O(f) for f folded edges after one parallel scan.
+  // The fold's flip: its apexes p, w lie on one side of (x, y) (that is the fold), so the quad is
+  // not convex across (x, y); the flip is taken when x, y lie on opposite sides of (p, w) in the
+  // tangent plane of the PCA normals (the new triangles cannot overlap each other), the new
+  // triangles face the same way as each other and as the quad's outer neighbours (the sheet is
+  // one-sided again around the quad), and follow the PCA normals of their vertices.
+  template <class Normal>
+  bool unfold_ok(index_t t, int k, index_t u, int ku, const Normal& nrm) const {
+    const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3], w = T[u][(ku + 2) % 3];
+    Vec3 n = nrm(x);
+    for (const index_t v : {y, p, w}) n += nrm(v).dot(n) < 0 ? -nrm(v) : nrm(v);
+    if (!(n.norm() > 0)) return false;
+    auto side = [&](index_t a, index_t b, index_t c) { return (P[b] - P[a]).cross(P[c] - P[a]).dot(n); };
+    if (!(side(p, w, x) * side(p, w, y) < 0)) return false;
+    const Vec3 n1 = cross3(P[x] - P[p], P[w] - P[p]);  // (p, x, w): takes the outer edges (p, x), (x, w)
+    const Vec3 n2 = cross3(P[y] - P[w], P[p] - P[w]);  // (w, y, p): takes (w, y), (y, p)
+    if (!(n1.dot(n2) > 0)) return false;
+    const index_t outer1[2] = {A[t][(k + 2) % 3], A[u][(ku + 1) % 3]};
+    const index_t outer2[2] = {A[u][(ku + 2) % 3], A[t][(k + 1) % 3]};
+    for (const index_t o : outer1)
+      if (o != invalid_index && !(normal(o).dot(n1) > 0)) return false;
+    for (const index_t o : outer2)
+      if (o != invalid_index && !(normal(o).dot(n2) > 0)) return false;
+    return new_triangles_follow_normals(x, y, p, w, nrm);
+  }
+
+  std::size_t unfold_edges(std::span<const float> normals) {
+    if (normals.size() != 3 * P.size()) return 0;
+    auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
+    // The apexes of a folded interior edge, or false (boundary, seam or no fold).
+    auto folded = [&](index_t t, int k, int& ku, index_t& p, index_t& w) {
+      const index_t u = A[t][k];
+      if (u == invalid_index) return false;
+      const index_t x = T[t][k], y = T[t][(k + 1) % 3];
+      ku = slot_of_edge(u, x, y);
+      if (ku < 0 || T[u][ku] == x) return false;  // orientation seam: leave it
+      p = T[t][(k + 2) % 3];
+      w = T[u][(ku + 2) % 3];
+      return w != p && normal(t).dot(normal(u)) < 0;
+    };
+    std::vector<std::pair<index_t, int>> queue = interior_edges_where([&](index_t t, int k) {
+      int ku;
+      index_t p, w;
+      return folded(t, k, ku, p, w);
+    });
+    std::size_t flips = 0;
+    for (std::size_t q = 0; q < queue.size(); ++q) {
+      const auto [t, k] = queue[q];
+      int ku;
+      index_t p, w;
+      if (!folded(t, k, ku, p, w)) continue;
+      const index_t u = A[t][k];
+      if (has_edge(p, w) || !unfold_ok(t, k, u, ku, nrm)) continue;
+      apply_flip(t, k, u, ku);
+      ++flips;
+      for (int e = 0; e < 3; ++e) {
+        queue.emplace_back(t, e);
+        queue.emplace_back(u, e);
+      }
+    }
+    return flips;
+  }
+
   // Repair of edges longer than the neighbourhood graph's reach. Every edge of a correct mesh
   // joins two points of one sampling ball, so it is a graph edge; the insertions leave a few that
   // are not, in slivers of nearly collinear points along a curved boundary, where the intrinsic
@@ -565,22 +664,7 @@ class FlipMesh {
       if (ku < 0 || T[u][ku] == x) continue;  // orientation seam: leave it
       const index_t w = T[u][(ku + 2) % 3];
       if (w == p || !is_edge(p, w) || has_edge(p, w)) continue;
-      Vec3 n = nrm(x);
-      for (const index_t v : {y, p, w}) n += nrm(v).dot(n) < 0 ? -nrm(v) : nrm(v);
-      if (!(n.norm() > 0)) continue;
-      n.normalize();
-      // Convex quad in the plane normal to n: x, y on opposite sides of p-w and p, w of x-y.
-      auto side = [&](index_t a, index_t b, index_t c) { return (P[b] - P[a]).cross(P[c] - P[a]).dot(n); };
-      if (!(side(p, w, x) * side(p, w, y) < 0) || !(side(x, y, p) * side(x, y, w) < 0)) continue;
-      const Triangle t1{p, x, w}, t2{w, y, p};
-      bool ok = true;
-      for (const Triangle& tr : {t1, t2}) {
-        const Vec3 tn = (P[tr[1]] - P[tr[0]]).cross(P[tr[2]] - P[tr[0]]);
-        const double len = tn.norm();
-        if (!(len > 0)) ok = false;
-        for (const index_t v : tr) ok = ok && std::fabs(tn.dot(nrm(v))) >= 0.5 * len * nrm(v).norm();
-      }
-      if (!ok) continue;
+      if (!tangent_flip_ok(x, y, p, w, nrm)) continue;
       apply_flip(t, k, u, ku);
       ++flips;
       // The quad's outer edges may now be flippable.
@@ -656,6 +740,13 @@ class FlipMesh {
     }
     return cnt ? sum / cnt : std::numeric_limits<double>::infinity();
   }
+  // Whether t and its neighbour u across edge (a, b), consistently oriented there (not a seam),
+  // face opposite ways: one is folded over the other.
+  bool faces_against(index_t t, index_t u, index_t a, index_t b) const {
+    const int ku = slot_of_edge(u, a, b);
+    return ku >= 0 && T[u][ku] != a && normal(t).dot(normal(u)) < 0;
+  }
+
   std::size_t peel(double peel_cos) {
     // The boundary edges first (a parallel scan): a closed mesh has nothing to peel, and only the
     // scale of boundary vertices is ever read (an interior apex gets its own when it joins the
@@ -712,12 +803,16 @@ class FlipMesh {
       const double cos_z = ex.dot(ey) / std::sqrt(ex.squaredNorm() * ey.squaredNorm());
       const double lim = kPeelLength * std::max(scale[x], scale[y]);
       const bool too_long = c.len2 > lim * lim;
-      if (!too_long && !(cos_z < peel_cos)) continue;
+      const index_t uyz = A[t][(k + 1) % 3], uzx = A[t][(k + 2) % 3];
+      // A flap folded back over both its inner neighbours (measured: 4 such on a 20 000-point
+      // blue-noise disk, seed 2, 1-2 spacings in from the rim, of about a spacing squared each):
+      // it covers mesh that is there already, so it goes too.
+      const bool folded = faces_against(t, uyz, y, z) && faces_against(t, uzx, z, x);
+      if (!too_long && !(cos_z < peel_cos) && !folded) continue;
       // z joins the boundary: its scale from its star as it was (none of it peeled yet, else z
       // would be on the boundary already).
       scale[z] = interior_edge_scale(z, half);
       // Remove t: its neighbours across (y, z) and (z, x) get a boundary edge there.
-      const index_t uyz = A[t][(k + 1) % 3], uzx = A[t][(k + 2) % 3];
       relink(uyz, y, z, t, invalid_index);
       relink(uzx, z, x, t, invalid_index);
       alive[t] = 0;
@@ -1881,6 +1976,7 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
   mesh.d.vertex_hits = mesh.vertex_hits;
   if (options.delaunay_passes) mesh.global_pass();
   mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals);
+  mesh.d.fold_flips = mesh.unfold_edges(normals);
   mesh.d.peeled = options.peel_boundary ? mesh.peel(std::cos(options.peel_angle_degrees * std::numbers::pi / 180.0)) : 0;
   if (mesh.d.peeled > 0) {
     // Peeled triangles were unlinked already.

@@ -114,6 +114,7 @@ struct ReinsertDiagnostics {
   std::size_t flips_refused_fold = 0;
   std::size_t seam_moves = 0;          ///< Möbius-type seam moved to flip an edge on it (non-orientable only)
   std::size_t long_edge_flips = 0;     ///< non-graph edges flipped away (needs the PCA normals)
+  std::size_t fold_flips = 0;          ///< edges of folded triangle pairs flipped (needs the PCA normals)
   std::size_t attach_fallbacks = 0;    ///< attachments where no edge fit the free angles (the mesh folded already)
   std::size_t ears_closed = 0;         ///< cracks at a boundary vertex closed by an ear triangle
   std::size_t boundary_splits = 0;     ///< site boundary edges split from outside before the insertions (in `inserted`)
