@@ -31,8 +31,10 @@
 // PCA normals, the fold test of a quad next to the boundary is theirs (convex quad in their
 // tangent plane, new triangles within 60 degrees of them), not the triangles' own normals, which
 // there belong to slivers. Then edges that are no graph edge are flipped away where a single flip
-// can, and the boundary is carved: boundary triangles with a long boundary edge (chords over concave stretches)
-// or a flat apex are peeled while that keeps the mesh manifold and every point used.
+// can, so are edges whose two triangles face opposite ways (a folded flap) where the quad's other
+// diagonal unfolds them, and the boundary is carved: boundary triangles with a long boundary edge
+// (chords over concave stretches), a flat apex, or folded over both inner neighbours are peeled
+// while that keeps the mesh manifold and every point used.
 // Splits, attachments and flips keep the mesh an oriented manifold (the site mesh is re-oriented
 // breadth-first from its first triangle in key order, which keeps the orientation of an orientable
 // component), the Euler characteristic and the number of boundary loops unchanged.
@@ -80,8 +82,9 @@ struct ReinsertOptions {
   std::size_t max_walk = 512;       ///< triangles visited by one location walk
   bool delaunay_passes = true;      ///< global flip pass before and after the insertions
   /// Boundary carving after the insertions (see reinsert_points.cpp): a boundary triangle whose
-  /// boundary edge is over twice the local edge length, or whose apex angle exceeds
-  /// peel_angle_degrees, is removed when that keeps the mesh manifold.
+  /// boundary edge is over twice the local edge length, whose apex angle exceeds
+  /// peel_angle_degrees, or which is folded over both inner neighbours, is removed when that keeps
+  /// the mesh manifold.
   bool peel_boundary = true;
   double peel_angle_degrees = 150.0;
   /// Before the insertions, split each boundary edge of the site mesh from outside by the point
