@@ -620,15 +620,25 @@ class FlipMesh {
       index_t p, w;
       return folded(t, k, ku, p, w);
     });
+    return flip_worklist(std::move(queue), [&](index_t t, int k, index_t u) {
+      int ku;
+      index_t p, w;
+      if (!folded(t, k, ku, p, w) || has_edge(p, w) || !unfold_ok(t, k, u, ku, nrm)) return false;
+      apply_flip(t, k, u, ku);
+      return true;
+    });
+  }
+
+  // Works through a queue of interior edges (t, k): flip(t, k, u), u = A[t][k], flips the edge when
+  // it qualifies and says so; each flip queues the new quad's edges, which may qualify now.
+  // Returns the flips.
+  template <class Flip>
+  std::size_t flip_worklist(std::vector<std::pair<index_t, int>> queue, const Flip& flip) {
     std::size_t flips = 0;
     for (std::size_t q = 0; q < queue.size(); ++q) {
       const auto [t, k] = queue[q];
-      int ku;
-      index_t p, w;
-      if (!folded(t, k, ku, p, w)) continue;
       const index_t u = A[t][k];
-      if (has_edge(p, w) || !unfold_ok(t, k, u, ku, nrm)) continue;
-      apply_flip(t, k, u, ku);
+      if (u == invalid_index || !flip(t, k, u)) continue;
       ++flips;
       for (int e = 0; e < 3; ++e) {
         queue.emplace_back(t, e);
@@ -653,27 +663,16 @@ class FlipMesh {
     auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
     std::vector<std::pair<index_t, int>> queue =
         interior_edges_where([&](index_t t, int k) { return !is_edge(T[t][k], T[t][(k + 1) % 3]); });
-    std::size_t flips = 0;
-    for (std::size_t q = 0; q < queue.size(); ++q) {
-      const auto [t, k] = queue[q];
-      const index_t u = A[t][k];
-      if (u == invalid_index) continue;
+    return flip_worklist(std::move(queue), [&](index_t t, int k, index_t u) {
       const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
-      if (is_edge(x, y)) continue;
+      if (is_edge(x, y)) return false;
       const int ku = slot_of_edge(u, x, y);
-      if (ku < 0 || T[u][ku] == x) continue;  // orientation seam: leave it
+      if (ku < 0 || T[u][ku] == x) return false;  // orientation seam: leave it
       const index_t w = T[u][(ku + 2) % 3];
-      if (w == p || !is_edge(p, w) || has_edge(p, w)) continue;
-      if (!tangent_flip_ok(x, y, p, w, nrm)) continue;
+      if (w == p || !is_edge(p, w) || has_edge(p, w) || !tangent_flip_ok(x, y, p, w, nrm)) return false;
       apply_flip(t, k, u, ku);
-      ++flips;
-      // The quad's outer edges may now be flippable.
-      for (int e = 0; e < 3; ++e) {
-        queue.emplace_back(t, e);
-        queue.emplace_back(u, e);
-      }
-    }
-    return flips;
+      return true;
+    });
   }
 
   // Boundary carving after the insertions. Attachments and splits near the boundary leave two
