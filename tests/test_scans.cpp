@@ -5,8 +5,8 @@
 // source's faces) and lie within 1 spacing of it both ways; the kitten must be closed with genus 1.
 //
 // Data: the folder named by LFSRECON_SCAN_DATA (default /tmp/cgal/data), holding
-// meshes/bunny00.off, points_3/kitten.xyz and points_3/sphere_20k.xyz (a noisy sphere scan); `tools/fetch_scan_data.sh` puts them there. Without
-// the data every test FAILS saying so, unless LFSRECON_SCAN_DATA=skip (then they are skipped).
+// meshes/bunny00.off, points_3/kitten.xyz and points_3/sphere_20k.xyz (a noisy sphere scan);
+// `tools/fetch_scan_data.sh` puts them there. Without the data every test FAILS saying so, unless LFSRECON_SCAN_DATA=skip (then they are skipped).
 // Each scan is reconstructed once per option set and shared by the tests (about 8 s in Release).
 #include <gtest/gtest.h>
 
@@ -264,8 +264,8 @@ TEST(FineSubsample, KittenClosedGenusOneAllPointsUsed) {
   expect_closed_genus_one(r);
 }
 
-// A noisy scan (points_3/sphere_20k.xyz: 21 000 points of a unit sphere with noise of about a
-// spacing): at 1 hop the mesh falls apart (measured 2026-12-21: 108 components, 83 loops; the
+// A noisy scan (points_3/sphere_20k.xyz: 21 000 points of a unit sphere, radial noise sigma 0.041,
+// 1.7 mean spacings; measured 2026-12-21): at 1 hop the mesh falls apart (measured 2026-12-21: 108 components, 83 loops; the
 // graph joins them all: split_components 107, unflagged_loops 83), at 3 hops it is one component
 // with 2 loops. The default run, which refines from 3 hops down while a round shows defects,
 // used to keep the 1-hop mesh as the last; it now keeps the round with the fewest defects (at
@@ -304,4 +304,3 @@ TEST(NoisySphereScan, SameMeshOnOneThread) {
 }
 
 }  // namespace
-

@@ -2,7 +2,7 @@
 # Fetches the three real scans the tests use (issue 5 §4) from Debian's libcgal-demo package:
 #   DEST/meshes/bunny00.off       (the Stanford bunny, a closed 37 706-vertex mesh)
 #   DEST/points_3/kitten.xyz      (the kitten, 5 210 points with normals)
-#   DEST/points_3/sphere_20k.xyz  (a unit sphere, 21 000 points with noise of about a spacing)
+#   DEST/points_3/sphere_20k.xyz  (a unit sphere, 21 000 points, radial noise sigma 0.04 = 1.7 spacings)
 # Idempotent: the .deb is downloaded once into a cache folder (apt-get download, no root needed);
 # only these files are extracted from the package's data.tar.gz; files already in place (present and
 # non-empty) are left alone, freshly extracted ones are checked against the expected sha256.

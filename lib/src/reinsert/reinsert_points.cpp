@@ -567,15 +567,6 @@ class FlipMesh {
     return true;
   }
 
-  // Folds left after the flips and repairs: an interior edge whose two triangles (consistently
-  // oriented across it) face opposite ways, a flap turned over onto its neighbour. Measured
-  // 2026-12-21, 20 000-point blue-noise samples, seeds 1 / 2 (evaluator's folded_faces): disk 1 / 4,
-  // annulus 2 / 2, hemisphere 2 / 1, open cylinder 3 / 0, saddle 5 / 4 of ~39 500 triangles, all
-  // within ~3 spacings of the boundary; e.g. on the disk a boundary point 1.1 spacings inside the
-  // rim is the apex of a triangle over the long side (2.3 spacings) of its inner neighbour. Where
-  // trading the edge for the quad's other diagonal passes tangent_flip_ok, both triangles face the
-  // same way again. Each flip removes the fold at its edge; the quad's other edges are checked
-  // again. O(f) for f folded edges after one parallel scan.
   // The fold's flip: its apexes p, w lie on one side of (x, y) (that is the fold), so the quad is
   // not convex across (x, y); the flip is taken when x, y lie on opposite sides of (p, w) in the
   // tangent plane of the PCA normals (the new triangles cannot overlap each other), the new
@@ -601,6 +592,16 @@ class FlipMesh {
     return new_triangles_follow_normals(x, y, p, w, nrm);
   }
 
+  // Folds left after the flips and repairs: an interior edge whose two triangles (consistently
+  // oriented across it) face opposite ways, a flap turned over onto its neighbour. Measured
+  // 2026-12-21, 20 000-point blue-noise samples, seeds 1 / 2 (evaluator's folded_faces): disk 1 / 4,
+  // annulus 2 / 2, hemisphere 2 / 1, open cylinder 3 / 0, saddle 5 / 4 of ~39 500 triangles, all
+  // within ~3 spacings of the boundary; e.g. on the disk a boundary point 1.1 spacings inside the
+  // rim is the apex of a triangle over the long side (2.3 spacings) of its inner neighbour. Where
+  // trading the edge for the quad's other diagonal passes unfold_ok, both triangles face the same
+  // way again (the rest, boundary triangles folded over both inner neighbours, the peel takes).
+  // Each flip removes the fold at its edge; the quad's other edges are checked again. O(f) for f
+  // folded edges after one parallel scan.
   std::size_t unfold_edges(std::span<const float> normals) {
     if (normals.size() != 3 * P.size()) return 0;
     auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
