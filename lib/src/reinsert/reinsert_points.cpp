@@ -295,17 +295,7 @@ class FlipMesh {
     for (int e = 0; e < 3; ++e) near_boundary = near_boundary || A[t][e] == invalid_index || A[u][e] == invalid_index;
     if (!near_boundary) return old_normals_ok(n1, n2, l1, l2, t, u);
     if (n1.dot(n2) <= 0) return false;
-    constexpr double kSheetCos = 0.5;
-    Vec3 n = pca(x);
-    for (const index_t v : {y, p, w}) n += pca(v).dot(n) < 0 ? -pca(v) : pca(v);
-    if (!(n.squaredNorm() > 0)) return false;
-    auto side = [&](index_t a, index_t b, index_t c) { return (P[b] - P[a]).cross(P[c] - P[a]).dot(n); };
-    if (!(side(p, w, x) * side(p, w, y) < 0) || !(side(x, y, p) * side(x, y, w) < 0)) return false;
-    for (const index_t v : {x, p, w})
-      if (std::fabs(n1.dot(pca(v))) < kSheetCos * l1 * pca(v).norm()) return false;
-    for (const index_t v : {y, p, w})
-      if (std::fabs(n2.dot(pca(v))) < kSheetCos * l2 * pca(v).norm()) return false;
-    return true;
+    return tangent_flip_ok(x, y, p, w, [&](index_t v) { return pca(v); });
   }
 
   // Flips edge slot k of t if it is not locally Delaunay and the flip is allowed. Returns the two
