@@ -644,18 +644,21 @@ INSTANTIATE_TEST_SUITE_P(BlueNoise, BoundarySurfaces,
                          ::testing::Values(Shape::disk, Shape::annulus, Shape::hemisphere, Shape::cylinder, Shape::moebius));
 
 // Target: boundary flag precision and recall >= 0.95 against near_boundary (distance to the
-// boundary < spacing). Kept disabled: met for this seed (11) but not for every seed. Measured with
-// the default front estimate (chord_and_support, boundary_band 0.9), n = 10000, seeds 11-14:
-// 19 of 20 shape/seed pairs meet it; seed 11: disk P 0.956 R 0.961, annulus 0.966/0.956, hemisphere
-// 0.950/0.950, cylinder 0.983/0.973, Moebius 0.965/0.979; the miss is cylinder seed 13, P 0.947
-// R 0.963. (The previous chord-only estimate with band 0.8 met it on 9 of 20, e.g. seed 11 disk
-// P 0.943, cylinder P 0.928; its best band over all 20 reached only min(P, R) = 0.938.) The limit
-// is the truth's threshold, not the front estimate: the empty band between the sample front and
-// the true boundary is random -- measured d - front_distance for samples failing Lemma 5 within
-// 2 spacings: 5% 0.02, median 0.17, 95% 0.50 spacings -- and cuts through the second row, so
-// ~5% of samples near the threshold fall on the wrong side whatever the band. Ignoring samples
-// within 0.25 spacings of the threshold, the chord rule already gives P >= 0.984, R = 1.000.
-// The literal Lemma-5 flag (boundary_band = inf) has R > 0.99 but P 0.45-0.60 (two spacings).
+// boundary < spacing). Kept disabled: not met for every seed. Measured with the default front
+// estimate (chord_and_support, boundary_band 0.9), n = 10000, seeds 11-14, on the sampler of
+// 2026-12-21, which covers the boundary curves (rim darts where the random darts left a gap):
+// P 0.980-1.000, R 0.906-0.948, 0 of 20 shape/seed pairs meet both; band 1.0 meets both on 14 of
+// 20 (worst min(P, R) 0.934), band 1.1 on 5, 1.2 on none -- the default is kept, as the
+// reconstruction uses the flags. On the previous sampler, whose front lay a random 0-0.5
+// spacings inside the rim, band 0.9 met it on 19 of 20 (seed 11: disk P 0.956 R 0.961, annulus
+// 0.966/0.956, hemisphere 0.950/0.950, cylinder 0.983/0.973, Moebius 0.965/0.979; cylinder seed 13
+// P 0.947). That the best band moves with the sampler is the limit: the threshold is the truth's
+// distance to the true boundary, which the samples do not see -- the empty strip between the
+// sample front and the rim is random (old sampler, samples failing Lemma 5 within 2 spacings:
+// d - front_distance 5% 0.02, median 0.17, 95% 0.50 spacings) and cuts through the second row, so
+// ~5% of the samples near the threshold fall on the wrong side whatever the band. (The chord-only
+// estimate with band 0.8 met it on 9 of 20 on the old sampler.) The literal Lemma-5 flag
+// (boundary_band = inf) has R > 0.99 but P 0.45-0.60 (two spacings).
 class BoundaryFlag : public ::testing::TestWithParam<Shape> {};
 TEST_P(BoundaryFlag, DISABLED_PrecisionAndRecallAtLeast95Percent) {
   const Accuracy a = accuracy(GetParam(), 10000);

@@ -156,13 +156,15 @@ TEST_P(BoundaryMeshToSurfaceCurvedRim, AtMostATenthOfASpacing) { expect_mesh_to_
 INSTANTIATE_TEST_SUITE_P(Shapes, BoundaryMeshToSurfaceCurvedRim, ::testing::Values(Shape::hemisphere, Shape::cylinder),
                          shape_label);
 
-// Known gap (measured 2026-12-13 20:50, seeds 1 / 2): surface -> mesh max 0.93-1.13 spacings
-// on the six boundary shapes (p99 <= 0.2), all at the boundary: the surface's strip beyond the
-// sample's front. Part of it is the sample's: the blue-noise sampler is not maximal at the
-// boundary (disk, seed 2: a point of the true boundary circle lies 1.33 spacings from the
-// nearest sample), and no mesh on these vertices reaches past its front.
+// Surfaces with boundary, surface -> mesh (no hole, and the mesh reaches the boundary curves).
+// Until 2026-12-21 the max was 0.93-1.13 spacings on these six shapes, all at the boundary, and
+// the sample's doing: the blue-noise sampler was not maximal at the boundary (disk, seed 2: a
+// point of the rim 1.34 spacings from the nearest sample), and no mesh on these vertices reaches
+// past its front. Since the sampler covers the rims (surface_sample.cpp, cover_boundary), seeds
+// 1 / 2 measure disk 0.78 / 0.86, annulus 0.80 / 0.76, hemisphere 0.75 / 0.77, open cylinder
+// 0.78 / 0.85, Moebius 0.84 / 0.82, saddle 0.74 / 0.84 spacings; the reconstruction is unchanged.
 class BoundarySurfaceToMesh : public ::testing::TestWithParam<Shape> {};
-TEST_P(BoundarySurfaceToMesh, DISABLED_AtMostOneSpacing) {
+TEST_P(BoundarySurfaceToMesh, AtMostOneSpacing) {
   for (std::uint64_t seed : {1u, 2u}) {
     const ShapeRun& r = run(GetParam(), 20000, Sampling::blue, seed);
     EXPECT_LE(r.eval.surface_to_mesh->max, 1.0) << "seed " << seed;

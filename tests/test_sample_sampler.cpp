@@ -166,6 +166,50 @@ TEST(Sampler, BlueNoiseRespectsThePoissonRadiusAndCovers) {
   }
 }
 
+// A maximal Poisson-disk sample of a surface with boundary covers its boundary curves: every rim
+// point within the radius of a sample (the rim darts are r / 32 apart, hence the small slack).
+// Before the rim darts, blue 20k disk seed 2 left a rim point 1.47 radii from the nearest sample.
+TEST(Sampler, BlueNoiseCoversTheBoundaryCurves) {
+  auto rim = [](const ShapeParams& p, double t) -> std::vector<Eigen::Vector3d> {
+    const double c = std::cos(t), s = std::sin(t);
+    switch (p.shape) {
+      case Shape::disk: return {{p.a * c, p.a * s, 0}};
+      case Shape::annulus: return {{p.a * c, p.a * s, 0}, {p.b * c, p.b * s, 0}};
+      case Shape::cylinder: return {{p.a * c, p.a * s, 0}, {p.a * c, p.a * s, p.b}};
+      default: {  // moebius, t in [0, 2 pi) covers v = 2t in [0, 4 pi)
+        const double v = 2 * t, rho = p.a + p.b * std::cos(t);
+        return {{rho * std::cos(v), rho * std::sin(v), p.b * std::sin(t)}};
+      }
+    }
+  };
+  for (Shape sh : {Shape::disk, Shape::annulus, Shape::cylinder, Shape::moebius})
+    for (std::uint64_t seed : {1u, 2u}) {
+      SCOPED_TRACE(std::string(shape_name(sh)) + " seed " + std::to_string(seed));
+      const ShapeParams p = normalized({sh, 0, 0, 0});
+      SampleOptions o;
+      o.n = 5000;
+      o.seed = seed;
+      o.sampling = Sampling::blue;
+      o.compute_sampling_radius = false;
+      o.lfs.surface_points = 2000;
+      o.lfs.boundary_points = 256;
+      const SurfaceSample smp = sample_surface(p, o);
+      ASSERT_EQ(smp.cloud.size(), o.n);
+      EXPECT_GE(min_pair_distance(smp.cloud.xyz, o.n), smp.poisson_radius);
+      std::vector<Eigen::Vector3d> near;  // only samples within two radii of a rim can be nearest
+      for (std::size_t j = 0; j < smp.cloud.size(); ++j)
+        if (boundary_distance(p, pt(smp.cloud.xyz, j)) < 2 * smp.poisson_radius) near.push_back(pt(smp.cloud.xyz, j));
+      double worst = 0;
+      for (int i = 0; i < 4096; ++i)
+        for (const Eigen::Vector3d& q : rim(p, 2 * M_PI * (i + 0.5) / 4096)) {
+          double best = 1e300;
+          for (const Eigen::Vector3d& x : near) best = std::min(best, (x - q).squaredNorm());
+          worst = std::max(worst, std::sqrt(best));
+        }
+      EXPECT_LE(worst, smp.poisson_radius * (1 + 1.0 / 16));
+    }
+}
+
 TEST(Sampler, AdaptiveDensityFollowsLfs) {
   // disk: lfs = 2a - rho, from 2 at the centre to 1 at the rim; spacing should scale with lfs
   const ShapeParams p = normalized({Shape::disk, 1, 0, 0});

@@ -120,35 +120,56 @@ class LevelGrid {
   std::size_t count_ = 0;
 };
 
+// The levels of LevelGrid for radii k * base with base in [bmin, bmax]: level l holds the points
+// with radius in [k bmin 2^l, k bmin 2^(l+1)).
+class DartGrids {
+ public:
+  DartGrids(double bmin, double bmax, double k, std::size_t expected) : bmin_(bmin) {
+    levels_ = std::max(1, std::min(12, static_cast<int>(std::floor(std::log2(bmax / bmin))) + 1));
+    for (int l = 0; l < levels_; ++l)
+      grids_.emplace_back(k * bmin * std::ldexp(2.0, l), expected / static_cast<std::size_t>(levels_) + 16);
+  }
+  void insert(const Eigen::Vector3d& x, double base, std::int32_t id) {
+    int l = levels_ == 1 ? 0 : static_cast<int>(std::floor(std::log2(base / bmin_)));
+    l = std::clamp(l, 0, levels_ - 1);
+    if (static_cast<std::size_t>(id) >= next_.size()) next_.resize(static_cast<std::size_t>(id) + 1, -1);
+    grids_[static_cast<std::size_t>(l)].insert(x, id, next_);
+  }
+  /// True when conflict(id) holds for a point within reach of x (every point closer than the
+  /// smaller of the two radii is visited).
+  template <class F>
+  bool any(const Eigen::Vector3d& x, F&& conflict) const {
+    for (const LevelGrid& g : grids_)
+      if (g.any(x, next_, conflict)) return true;
+    return false;
+  }
+
+ private:
+  double bmin_;
+  int levels_ = 1;
+  std::vector<LevelGrid> grids_;
+  std::vector<std::int32_t> next_;
+};
+
 // Accepts candidates in order; radius of candidate i is k * base[i]. Stops after `stop_after`
 // acceptances. Returns accepted candidate indices in acceptance order.
 std::vector<std::uint32_t> dart_throw(const std::vector<SurfPoint>& cand, const std::vector<double>& base, double k,
                                       std::size_t stop_after) {
-  const double bmin = *std::min_element(base.begin(), base.end());
-  const double bmax = *std::max_element(base.begin(), base.end());
-  const int levels = std::max(1, std::min(12, static_cast<int>(std::floor(std::log2(bmax / bmin))) + 1));
-  std::vector<LevelGrid> grids;
-  for (int l = 0; l < levels; ++l) grids.emplace_back(k * bmin * std::ldexp(2.0, l), stop_after / static_cast<std::size_t>(levels) + 16);
+  DartGrids grids(*std::min_element(base.begin(), base.end()), *std::max_element(base.begin(), base.end()), k,
+                  stop_after);
   std::vector<std::uint32_t> acc;
-  std::vector<std::int32_t> next;
-  next.reserve(stop_after + 1);
+  acc.reserve(stop_after + 1);
   for (std::uint32_t i = 0; i < cand.size() && acc.size() < stop_after; ++i) {
     const Eigen::Vector3d& x = cand[i].x;
     const double rx = k * base[i];
-    bool bad = false;
-    for (int l = 0; l < levels && !bad; ++l)
-      bad = grids[l].any(x, next, [&](std::int32_t id) {
-        const std::uint32_t j = acc[static_cast<std::size_t>(id)];
-        const double r = std::min(rx, k * base[j]);
-        return (cand[j].x - x).squaredNorm() < r * r;
-      });
+    const bool bad = grids.any(x, [&](std::int32_t id) {
+      const std::uint32_t j = acc[static_cast<std::size_t>(id)];
+      const double r = std::min(rx, k * base[j]);
+      return (cand[j].x - x).squaredNorm() < r * r;
+    });
     if (bad) continue;
-    int l = levels == 1 ? 0 : static_cast<int>(std::floor(std::log2(base[i] / bmin)));
-    l = std::clamp(l, 0, levels - 1);
-    const auto id = static_cast<std::int32_t>(acc.size());
+    grids.insert(x, base[i], static_cast<std::int32_t>(acc.size()));
     acc.push_back(i);
-    next.push_back(-1);
-    grids[l].insert(x, id, next);
   }
   return acc;
 }
@@ -168,6 +189,109 @@ std::vector<std::uint32_t> poisson_n(const std::vector<SurfPoint>& cand, const s
     k *= std::clamp(std::sqrt(ratio), 0.5, 0.995);
   }
   throw Error(ErrorCode::invalid_argument, "sample_surface: Poisson-disk sampling could not reach n points (raise blue_candidates)");
+}
+
+// A maximal Poisson-disk sample of a surface with boundary covers the boundary curves too, but
+// random darts rarely land in the thin strip between the sample's front and the rim: before this
+// pass a point of the rim lay 1.34 spacings from the nearest sample (blue 20k disk, seed 2, while
+// r is 0.91 spacings), and no mesh on the samples reaches past its front. So the rim gets darts of
+// its own: 32 per radius along each loop, thrown in loop order after the random ones, each kept
+// when no sample lies within the radius. Exactly n samples are kept by cutting the random darts at
+// m with h(m) = m + fill(m) = n, found by bisection on h(lo) < n <= h(hi) (h(0) = fill(0) is a 1D
+// sample of the rims, h(n) >= n). One more random dart changes fill by a few at most, so h(m) = n
+// is found after the bisection's O(log n) fills or a short scan below it; where it is not, the
+// last rim darts are dropped and leave their gaps open. Complexity O(n + rim darts * log n).
+struct Darts {
+  std::vector<SurfPoint> pts;
+  std::vector<double> base;
+};
+
+Darts cover_boundary(const ShapeParams& p, const std::vector<SurfPoint>& cand, const std::vector<double>& base,
+                     const std::vector<std::uint32_t>& acc, double k, const LfsTruth* truth) {
+  const std::size_t n = acc.size();
+  const double bmin = *std::min_element(base.begin(), base.end());
+  Darts rim;
+  for (const BoundaryLoop& l : boundary_loops(p)) {
+    auto at = [&](double t) { return chart(p, l.u_b, l.v0 + (l.v1 - l.v0) * t); };
+    double len = 0;
+    for (int j = 0; j < 1024; ++j) len += (at((j + 1) / 1024.0).x - at(j / 1024.0).x).norm();
+    const double want = std::ceil(32 * len / (k * bmin));
+    const auto count = static_cast<std::size_t>(std::min(want, 64.0 * static_cast<double>(n) + 64));
+    for (std::size_t j = 0; j < count; ++j) {
+      const Chart ch = at((static_cast<double>(j) + 0.5) / static_cast<double>(count));
+      rim.pts.push_back({ch.x, ch.n});
+      rim.base.push_back(truth != nullptr ? (*truth)(ch.x) : 1.0);
+    }
+  }
+  const double bmax = std::max(*std::max_element(base.begin(), base.end()),
+                               *std::max_element(rim.base.begin(), rim.base.end()));
+  const double lo_base = std::min(bmin, *std::min_element(rim.base.begin(), rim.base.end()));
+  auto conflict = [k](const SurfPoint& a, double ba, const SurfPoint& b, double bb) {
+    const double r = k * std::min(ba, bb);
+    return (a.x - b.x).squaredNorm() < r * r;
+  };
+  // first[b]: the first random dart (acceptance index) that covers rim dart b, n if none
+  std::vector<std::uint32_t> first(rim.pts.size(), static_cast<std::uint32_t>(n));
+  {
+    DartGrids grid(lo_base, bmax, k, n);
+    for (std::size_t j = 0; j < n; ++j) grid.insert(cand[acc[j]].x, base[acc[j]], static_cast<std::int32_t>(j));
+    for (std::size_t b = 0; b < rim.pts.size(); ++b)
+      grid.any(rim.pts[b].x, [&](std::int32_t id) {
+        const auto j = static_cast<std::size_t>(id);
+        if (j < first[b] && conflict(rim.pts[b], rim.base[b], cand[acc[j]], base[acc[j]]))
+          first[b] = static_cast<std::uint32_t>(j);
+        return false;
+      });
+  }
+  auto fill = [&](std::size_t m) {
+    std::vector<std::uint32_t> kept;
+    DartGrids grid(lo_base, bmax, k, 64);
+    for (std::size_t b = 0; b < rim.pts.size(); ++b) {
+      if (first[b] < m) continue;
+      if (grid.any(rim.pts[b].x, [&](std::int32_t id) {
+            const std::uint32_t c = kept[static_cast<std::size_t>(id)];
+            return conflict(rim.pts[b], rim.base[b], rim.pts[c], rim.base[c]);
+          }))
+        continue;
+      grid.insert(rim.pts[b].x, rim.base[b], static_cast<std::int32_t>(kept.size()));
+      kept.push_back(static_cast<std::uint32_t>(b));
+    }
+    return kept;
+  };
+  std::size_t lo = 0, hi = n;
+  std::vector<std::uint32_t> best = fill(0);
+  if (best.size() < n) {
+    best = fill(n);
+    while (hi - lo > 1) {
+      const std::size_t mid = lo + (hi - lo) / 2;
+      auto f = fill(mid);
+      if (mid + f.size() < n) {
+        lo = mid;
+      } else {
+        hi = mid;
+        best = std::move(f);
+      }
+    }
+    for (std::size_t m = hi; m-- > 0 && hi - m <= 64 && hi + best.size() != n;) {
+      auto f = fill(m);
+      if (m + f.size() == n) {
+        hi = m;
+        best = std::move(f);
+      }
+    }
+  } else {
+    hi = 0;
+  }
+  Darts out;
+  for (std::size_t j = 0; j < hi; ++j) {
+    out.pts.push_back(cand[acc[j]]);
+    out.base.push_back(base[acc[j]]);
+  }
+  for (std::size_t i = 0; i < best.size() && out.pts.size() < n; ++i) {
+    out.pts.push_back(rim.pts[best[i]]);
+    out.base.push_back(rim.base[best[i]]);
+  }
+  return out;
 }
 
 }  // namespace
@@ -540,9 +664,15 @@ SurfaceSample sample_surface(const ShapeParams& shape, const SampleOptions& opt)
     res.poisson_radius = k;
     pts.resize(n);
     lfs.resize(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      pts[i] = cand[acc[i]];
-      if (opt.sampling == Sampling::adaptive) lfs[i] = base[acc[i]];
+    if (has_boundary(p.shape)) {
+      Darts d = cover_boundary(p, cand, base, acc, k, opt.sampling == Sampling::adaptive ? &truth : nullptr);
+      pts = std::move(d.pts);
+      if (opt.sampling == Sampling::adaptive) lfs = std::move(d.base);
+    } else {
+      for (std::size_t i = 0; i < n; ++i) {
+        pts[i] = cand[acc[i]];
+        if (opt.sampling == Sampling::adaptive) lfs[i] = base[acc[i]];
+      }
     }
   }
 

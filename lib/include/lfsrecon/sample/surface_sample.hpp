@@ -46,7 +46,10 @@ struct SurfaceSample {
 
 /// Throws Error(invalid_argument) for n < 2, negative noise/outliers, or bad shape parameters.
 /// The blue/adaptive samplers return exactly n surface points: the radius is tuned so that dart
-/// throwing accepts at least n candidates and the last accepted excess (< 2%) is dropped.
+/// throwing accepts at least n candidates and the last accepted excess (< 2%) is dropped. On the
+/// shapes with boundary the sample also covers the boundary curves: every boundary point lies
+/// within the radius (+ 1/64 of it) of a sample, through darts on the curves where the random
+/// ones left a gap (the random darts are cut so that the total stays n).
 SurfaceSample sample_surface(const ShapeParams& shape, const SampleOptions& options);
 
 struct SamplingRadiusOptions {
