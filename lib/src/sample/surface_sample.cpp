@@ -50,40 +50,47 @@ std::vector<double> flatten(const std::vector<SurfPoint>& v) {
 
 // ------------------------------------------------------------------ Poisson-disk dart throwing
 // Accepted points are bucketed by radius level l (r in [r_min 2^l, r_min 2^(l+1))) into a hash
-// grid of cell r_min 2^(l+1) per level. A candidate x conflicts with y iff |x y| < min(r_x, r_y)
-// <= cell of y's level, so the 27 cells around x in every level hold all possible conflicts.
+// grid per level whose cell is twice the level's largest radius R_l (r_min 2^(l+1), or r_max if
+// smaller). A candidate x conflicts with y iff |x y| < min(r_x, r_y) <= reach = min(r_x, R_l), so
+// only the cells that meet the cube of half-side reach around x can hold a conflict: 1 or 2 per
+// axis, 3.4 on average instead of 27. Key and chain head share a slot, and the accepted points are
+// copied beside the grid, so that a probe costs one cache miss, not three.
 class LevelGrid {
  public:
   LevelGrid(double cell, std::size_t expected) : cell_(cell) {
     std::size_t cap = 64;
     while (cap < 2 * expected + 16) cap *= 2;
-    keys_.assign(cap, kEmpty);
-    heads_.assign(cap, -1);
+    slots_.assign(cap, Slot{});
   }
-  [[nodiscard]] double cell() const { return cell_; }
   void insert(const Eigen::Vector3d& x, std::int32_t id, std::vector<std::int32_t>& next) {
-    const std::uint64_t k = key(x, 0, 0, 0);
+    const std::uint64_t k = key(cell_index(x.x()), cell_index(x.y()), cell_index(x.z()));
     std::size_t h = slot(k);
-    while (keys_[h] != kEmpty && keys_[h] != k) h = (h + 1) & (keys_.size() - 1);
-    keys_[h] = k;
-    next[id] = heads_[h];
-    heads_[h] = id;
-    if (++count_ * 2 > keys_.size()) grow(next);
+    while (slots_[h].key != kEmpty && slots_[h].key != k) h = (h + 1) & (slots_.size() - 1);
+    slots_[h].key = k;
+    next[static_cast<std::size_t>(id)] = slots_[h].head;
+    slots_[h].head = id;
+    if (++count_ * 2 > slots_.size()) grow();
   }
+  [[nodiscard]] double radius() const { return 0.5 * cell_; }
   template <class F>
-  bool any(const Eigen::Vector3d& x, const std::vector<std::int32_t>& next, F&& conflict) const {
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const std::uint64_t k = key(x, dx, dy, dz);
+  bool any(const Eigen::Vector3d& x, double reach, const std::vector<std::int32_t>& next, F&& conflict) const {
+    std::int64_t lo[3], hi[3];
+    for (int d = 0; d < 3; ++d) {
+      lo[d] = cell_index(x[d] - reach);
+      hi[d] = cell_index(x[d] + reach);
+    }
+    for (std::int64_t cx = lo[0]; cx <= hi[0]; ++cx)
+      for (std::int64_t cy = lo[1]; cy <= hi[1]; ++cy)
+        for (std::int64_t cz = lo[2]; cz <= hi[2]; ++cz) {
+          const std::uint64_t k = key(cx, cy, cz);
           std::size_t h = slot(k);
-          while (keys_[h] != kEmpty) {
-            if (keys_[h] == k) {
-              for (std::int32_t id = heads_[h]; id >= 0; id = next[id])
+          while (slots_[h].key != kEmpty) {
+            if (slots_[h].key == k) {
+              for (std::int32_t id = slots_[h].head; id >= 0; id = next[static_cast<std::size_t>(id)])
                 if (conflict(id)) return true;
               break;
             }
-            h = (h + 1) & (keys_.size() - 1);
+            h = (h + 1) & (slots_.size() - 1);
           }
         }
     return false;
@@ -91,56 +98,66 @@ class LevelGrid {
 
  private:
   static constexpr std::uint64_t kEmpty = ~0ULL;
-  [[nodiscard]] std::uint64_t key(const Eigen::Vector3d& x, int dx, int dy, int dz) const {
-    auto c = [&](double v, int d) {
-      return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v / cell_)) + d + (1LL << 20)) & 0x1fffffULL;
-    };
-    return c(x.x(), dx) | (c(x.y(), dy) << 21) | (c(x.z(), dz) << 42);
+  struct Slot {
+    std::uint64_t key = kEmpty;
+    std::int32_t head = -1;
+  };
+  [[nodiscard]] std::int64_t cell_index(double v) const { return static_cast<std::int64_t>(std::floor(v / cell_)); }
+  [[nodiscard]] static std::uint64_t key(std::int64_t cx, std::int64_t cy, std::int64_t cz) {
+    auto c = [](std::int64_t v) { return static_cast<std::uint64_t>(v + (1LL << 20)) & 0x1fffffULL; };
+    return c(cx) | (c(cy) << 21) | (c(cz) << 42);
   }
   [[nodiscard]] std::size_t slot(std::uint64_t k) const {
     std::uint64_t s = k;
-    return static_cast<std::size_t>(splitmix64(s)) & (keys_.size() - 1);
+    return static_cast<std::size_t>(splitmix64(s)) & (slots_.size() - 1);
   }
-  void grow(std::vector<std::int32_t>&) {
-    std::vector<std::uint64_t> ok = std::move(keys_);
-    std::vector<std::int32_t> oh = std::move(heads_);
-    keys_.assign(ok.size() * 2, kEmpty);
-    heads_.assign(ok.size() * 2, -1);
-    for (std::size_t i = 0; i < ok.size(); ++i) {
-      if (ok[i] == kEmpty) continue;
-      std::size_t h = slot(ok[i]);
-      while (keys_[h] != kEmpty) h = (h + 1) & (keys_.size() - 1);
-      keys_[h] = ok[i];
-      heads_[h] = oh[i];
+  void grow() {
+    std::vector<Slot> old = std::move(slots_);
+    slots_.assign(old.size() * 2, Slot{});
+    for (const Slot& o : old) {
+      if (o.key == kEmpty) continue;
+      std::size_t h = slot(o.key);
+      while (slots_[h].key != kEmpty) h = (h + 1) & (slots_.size() - 1);
+      slots_[h] = o;
     }
   }
   double cell_;
-  std::vector<std::uint64_t> keys_;
-  std::vector<std::int32_t> heads_;
+  std::vector<Slot> slots_;
   std::size_t count_ = 0;
 };
 
-// The levels of LevelGrid for radii k * base with base in [bmin, bmax]: level l holds the points
-// with radius in [k bmin 2^l, k bmin 2^(l+1)).
+// The levels of LevelGrid for radii k * base with base in [bmin, bmax], and the accepted points.
 class DartGrids {
  public:
+  struct Point {
+    Eigen::Vector3d x;
+    double base;
+  };
   DartGrids(double bmin, double bmax, double k, std::size_t expected) : bmin_(bmin) {
     levels_ = std::max(1, std::min(12, static_cast<int>(std::floor(std::log2(bmax / bmin))) + 1));
     for (int l = 0; l < levels_; ++l)
-      grids_.emplace_back(k * bmin * std::ldexp(2.0, l), expected / static_cast<std::size_t>(levels_) + 16);
+      grids_.emplace_back(2 * k * bmin * (l + 1 == levels_ ? bmax / bmin : std::min(std::ldexp(1.0, l + 1), bmax / bmin)),
+                          expected / static_cast<std::size_t>(levels_) + 16);
+    pts_.reserve(expected);
   }
   void insert(const Eigen::Vector3d& x, double base, std::int32_t id) {
     int l = levels_ == 1 ? 0 : static_cast<int>(std::floor(std::log2(base / bmin_)));
     l = std::clamp(l, 0, levels_ - 1);
-    if (static_cast<std::size_t>(id) >= next_.size()) next_.resize(static_cast<std::size_t>(id) + 1, -1);
+    const auto i = static_cast<std::size_t>(id);
+    if (i >= next_.size()) {
+      next_.resize(i + 1, -1);
+      pts_.resize(i + 1);
+    }
+    pts_[i] = {x, base};
     grids_[static_cast<std::size_t>(l)].insert(x, id, next_);
   }
-  /// True when conflict(id) holds for a point within reach of x (every point closer than the
-  /// smaller of the two radii is visited).
+  [[nodiscard]] const Point& point(std::int32_t id) const { return pts_[static_cast<std::size_t>(id)]; }
+  /// True when conflict(id) holds for an accepted point near x: every point closer to x than the
+  /// smaller of `radius` and its own radius is visited.
   template <class F>
-  bool any(const Eigen::Vector3d& x, F&& conflict) const {
+  bool any(const Eigen::Vector3d& x, double radius, F&& conflict) const {
     for (const LevelGrid& g : grids_)
-      if (g.any(x, next_, conflict)) return true;
+      if (g.any(x, std::min(radius, g.radius()), next_, conflict)) return true;
     return false;
   }
 
@@ -149,6 +166,7 @@ class DartGrids {
   int levels_ = 1;
   std::vector<LevelGrid> grids_;
   std::vector<std::int32_t> next_;
+  std::vector<Point> pts_;
 };
 
 // Accepts candidates in order; radius of candidate i is k * base[i]. Stops after `stop_after`
@@ -162,10 +180,10 @@ std::vector<std::uint32_t> dart_throw(const std::vector<SurfPoint>& cand, const 
   for (std::uint32_t i = 0; i < cand.size() && acc.size() < stop_after; ++i) {
     const Eigen::Vector3d& x = cand[i].x;
     const double rx = k * base[i];
-    const bool bad = grids.any(x, [&](std::int32_t id) {
-      const std::uint32_t j = acc[static_cast<std::size_t>(id)];
-      const double r = std::min(rx, k * base[j]);
-      return (cand[j].x - x).squaredNorm() < r * r;
+    const bool bad = grids.any(x, rx, [&](std::int32_t id) {
+      const DartGrids::Point& y = grids.point(id);
+      const double r = std::min(rx, k * y.base);
+      return (y.x - x).squaredNorm() < r * r;
     });
     if (bad) continue;
     grids.insert(x, base[i], static_cast<std::int32_t>(acc.size()));
@@ -236,7 +254,7 @@ Darts cover_boundary(const ShapeParams& p, const std::vector<SurfPoint>& cand, c
     DartGrids grid(lo_base, bmax, k, n);
     for (std::size_t j = 0; j < n; ++j) grid.insert(cand[acc[j]].x, base[acc[j]], static_cast<std::int32_t>(j));
     for (std::size_t b = 0; b < rim.pts.size(); ++b)
-      grid.any(rim.pts[b].x, [&](std::int32_t id) {
+      grid.any(rim.pts[b].x, k * rim.base[b], [&](std::int32_t id) {
         const auto j = static_cast<std::size_t>(id);
         if (j < first[b] && conflict(rim.pts[b], rim.base[b], cand[acc[j]], base[acc[j]]))
           first[b] = static_cast<std::uint32_t>(j);
@@ -248,7 +266,7 @@ Darts cover_boundary(const ShapeParams& p, const std::vector<SurfPoint>& cand, c
     DartGrids grid(lo_base, bmax, k, 64);
     for (std::size_t b = 0; b < rim.pts.size(); ++b) {
       if (first[b] < m) continue;
-      if (grid.any(rim.pts[b].x, [&](std::int32_t id) {
+      if (grid.any(rim.pts[b].x, k * rim.base[b], [&](std::int32_t id) {
             const std::uint32_t c = kept[static_cast<std::size_t>(id)];
             return conflict(rim.pts[b], rim.base[b], rim.pts[c], rim.base[c]);
           }))
