@@ -205,4 +205,36 @@ TEST_P(Uniform, ManifoldWithExactTopology) {
 INSTANTIATE_TEST_SUITE_P(Shapes, Uniform, ::testing::Values(Shape::sphere, Shape::disk, Shape::moebius),
                          shape_label);
 
+// A flat ellipsoid (1, 0.3, 0.12), 40k blue-noise points: the rim's lfs is about 2.2 spacings. At
+// 3 hops a few site triangles span the rim (28 sides over 3 c max(φ), the largest 5.6; mesh ->
+// surface 5.4 spacings, 16 folded faces), too few for the 2% share of long sides; since a very
+// long side counts as a defect the run refines to 2 hops, where no side is long.
+TEST(FlatEllipsoid, AVeryLongSideRefinesTheSubsample) {
+  const ShapeParams p = normalized({Shape::ellipsoid, 1, 0.3, 0.12});
+  SampleOptions so;
+  so.n = 40000;
+  so.sampling = Sampling::blue;
+  so.compute_sampling_radius = false;
+  const SurfaceSample s = sample_surface(p, so);
+  ReconstructOptions coarse;
+  coarse.adaptive_hops = false;
+  const Reconstruction at3 = reconstruct(s.cloud.view(), coarse);
+  EXPECT_GT(at3.diagnostics.very_long_sides, 0u);
+  EXPECT_LE(50 * at3.diagnostics.long_sides, at3.mesh.triangles.size());  // the share alone misses it
+  const Reconstruction r = reconstruct(s.cloud.view(), {});
+  EXPECT_LT(r.diagnostics.hops_used, 3u);
+  EXPECT_EQ(r.diagnostics.very_long_sides, 0u);
+  EvalOptions eo;
+  eo.points = s.cloud.view();
+  eo.shape = p;
+  const MeshEvaluation e = evaluate_mesh(r.mesh, eo);
+  EXPECT_EQ(e.topology.euler_characteristic, 2);
+  EXPECT_EQ(e.topology.components, 1u);
+  EXPECT_EQ(e.topology.non_manifold_edges + e.topology.non_manifold_vertices, 0u);
+  ASSERT_TRUE(e.mesh_to_surface.has_value());
+  EXPECT_LE(e.mesh_to_surface->max, 0.5);
+  ASSERT_TRUE(e.folded_faces.has_value());
+  EXPECT_EQ(*e.folded_faces, 0u);
+}
+
 }  // namespace

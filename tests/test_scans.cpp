@@ -171,9 +171,8 @@ TEST(Kitten, NoPointTakenForAnOutlierOrDuplicate) {
   EXPECT_EQ(kitten().rec.diagnostics.duplicates, 0u);
 }
 
-// The default run lowers the subsample to 2 hops (adaptive_hops: the faces stage reports the
-// 3-hop sites too sparse for the ears) and comes out closed, one component, chi 2 like the source.
-// The result's warnings (reconstruct.hpp, result_warnings) stay silent on both scans, whose
+// The default run lowers the subsample (adaptive_hops, see OneComponentWithTheSourceMeshsTopology)
+// and comes out closed, one component, chi 2 like the source. The result's warnings (reconstruct.hpp, result_warnings) stay silent on both scans, whose
 // meshes are right; a warning here would be a false alarm users learn to ignore.
 TEST(Bunny, NoWarnings) {
   REQUIRE_SCAN(bunny_path());
@@ -184,10 +183,13 @@ TEST(Kitten, NoWarnings) {
   EXPECT_TRUE(kitten().rec.warnings.empty()) << kitten().rec.warnings.front();
 }
 
+// The default run lowers the subsample to 1 hop: at 3 hops the faces stage reports the sites too
+// sparse for the ears, and at 2 hops 2 triangle sides at the left ear's tip are more than three
+// times the graph's reach (very_long_sides; until 2026-12-21 the 2-hop mesh was kept).
 TEST(Bunny, OneComponentWithTheSourceMeshsTopology) {
   REQUIRE_SCAN(bunny_path());
   const ScanRun& r = bunny();
-  EXPECT_EQ(r.rec.diagnostics.hops_used, 2u);
+  EXPECT_EQ(r.rec.diagnostics.hops_used, 1u);
   EXPECT_EQ(r.eval.topology.components, 1u);
   expect_like_source(r);
 }
@@ -200,24 +202,19 @@ TEST(Bunny, AllPointsUsedOneComponent) {
   REQUIRE_SCAN(bunny_path());
   expect_all_points_one_component(bunny());
 }
-// Known gap (measured 2026-12-21, default options, hops lowered to 2): mesh -> source max 1.77
-// spacings (p99 ~ 1e-14), source -> mesh 0.41; 14 triangles are more than 1 spacing off, 12 of them
-// at the left ear's tip, which is 2.4-3.6 spacings thick there while the sites are 5-10 apart
-// (the other 2, 1.15 off, at vertex 26883, also 3.3 spacings thick). Two causes at the tip:
-//  * point 13144 (back face) has phi 1.6 spacings, so its graph edges (2.5 phi = 4 spacings, max
-//    rule) cross the ear to the front face: rim site 29114's region holds front points at hop 2
-//    through it (32594, 20729, 32593, ...), and the reinsertion puts them onto the back face
-//    (32594 ends up with one of its five source neighbours and 3.7-3.8-spacing edges to back
-//    points 13144, 17390, 19395; triangle (32594, 13144, 20729) 1.77 off);
-//  * the site triangles that wrap the tip are up to 1.3 spacings off it (13131, 17527, 36909),
-//    and the points inserted into them near site 13170 stay 1.44 off.
-// Both are gone at hops 1 (FineSubsample below: 0.20). Before the faces stage flipped chords the
-// umbrellas chose over a strongly certified pair (site_faces.cpp, flip_uncertified_edges) it was
-// 2.45: front site 13872 was joined to back sites 22435 and 13131 through the ear, 2.6 spacings
-// inside it. Before the outlier test was made robust to density steps the clean stage took 550 of
-// these points for outliers (6 components); before adaptive_hops, at 3 hops: 2 components, 2
-// loops, mesh -> source 8.14.
-TEST(Bunny, DISABLED_WithinOneSpacingOfSourceMesh) {
+// Measured 2026-12-21 with the default options (1 hop, see above): mesh -> source max 0.20
+// spacings, source -> mesh 0.081, as FineSubsample below. History: the default run kept the 2-hop
+// mesh, 1.77 spacings off (14 triangles more than 1 spacing off, 12 at the left ear's tip, which
+// is 2.4-3.6 spacings thick while the sites are 5-10 apart): point 13144 (back face) has phi 1.6
+// spacings, so its graph edges crossed the ear to the front face and the reinsertion put front
+// points onto the back face (triangle (32594, 13144, 20729) 1.77 off), and the site triangles
+// wrapping the tip were up to 1.3 spacings off it. Since a side over three times the graph's reach
+// counts as a defect (two at that tip), the run refines to 1 hop. Before the faces stage flipped
+// chords the umbrellas chose over a strongly certified pair (site_faces.cpp,
+// flip_uncertified_edges) it was 2.45; before the outlier test was made robust to density steps
+// the clean stage took 550 of these points for outliers (6 components); before adaptive_hops, at 3
+// hops: 2 components, 2 loops, mesh -> source 8.14.
+TEST(Bunny, WithinOneSpacingOfSourceMesh) {
   REQUIRE_SCAN(bunny_path());
   expect_within_one_spacing(bunny());
 }

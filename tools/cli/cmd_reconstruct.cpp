@@ -112,6 +112,7 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
       {"site_triangles", d.site_triangles},
       {"hops_used", d.hops_used},
       {"long_sides", d.long_sides},
+      {"very_long_sides", d.very_long_sides},
       {"mesh_components", d.mesh_components},
       {"split_components", d.split_components},
       {"unflagged_loops", d.unflagged_loops},

@@ -81,23 +81,33 @@ class StageRunner {
 };
 
 // Triangle sides (u, v) of `triangles` (3 indices each) longer than c max(φ(u), φ(v)): no
-// neighbourhood-graph edge under the paper's rule (a NaN φ counts as 0, as in the graph). An edge
-// in two triangles counts twice. O(t) for t triangles, parallel; reads the points and φ only (a
-// binary search in the graph's rows instead added 0.3-0.4 s to a loaded 1e6-point run, this ~0.1).
-std::size_t long_sides(const PointView& points, std::span<const double> phi, double c, std::span<const index_t> triangles) {
+// neighbourhood-graph edge under the paper's rule (a NaN φ counts as 0, as in the graph); and
+// those longer than three times that. An edge in two triangles counts twice. O(t) for t
+// triangles, parallel; reads the points and φ only (a binary search in the graph's rows instead
+// added 0.3-0.4 s to a loaded 1e6-point run, this ~0.1).
+struct LongSides {
+  std::size_t long_sides = 0, very_long = 0;
+};
+LongSides long_sides(const PointView& points, std::span<const double> phi, double c, std::span<const index_t> triangles) {
   return tbb::parallel_reduce(
-      tbb::blocked_range<std::size_t>(0, triangles.size() / 3, 4096), std::size_t{0},
-      [&](const tbb::blocked_range<std::size_t>& r, std::size_t count) {
+      tbb::blocked_range<std::size_t>(0, triangles.size() / 3, 4096), LongSides{},
+      [&](const tbb::blocked_range<std::size_t>& r, LongSides count) {
         for (std::size_t t = r.begin(); t != r.end(); ++t)
           for (std::size_t k = 0; k < 3; ++k) {
             const index_t u = triangles[3 * t + k], v = triangles[3 * t + (k + 1) % 3];
             const double pu = std::isnan(phi[u]) ? 0.0 : phi[u], pv = std::isnan(phi[v]) ? 0.0 : phi[v];
             const double reach = c * std::max(pu, pv);
-            count += (points.point(u) - points.point(v)).squaredNorm() > reach * reach ? 1 : 0;
+            const double len2 = (points.point(u) - points.point(v)).squaredNorm();
+            count.long_sides += len2 > reach * reach ? 1 : 0;
+            count.very_long += len2 > 9 * reach * reach ? 1 : 0;
           }
         return count;
       },
-      std::plus<>());
+      [](LongSides a, const LongSides& b) {
+        a.long_sides += b.long_sides;
+        a.very_long += b.very_long;
+        return a;
+      });
 }
 
 // Topology checks on the final mesh (working indices) that no stage's own counters make: O(n + t +
@@ -128,16 +138,29 @@ constexpr std::size_t kMinCrossEdges = 8;
 // What a round's final mesh shows of being wrong, for choosing between rounds: `defects` is
 // split_components + unflagged_loops, + 1 when more than 2% of the triangle sides are long (no
 // graph edge: a site mesh too coarse for the surface, whose triangles cut through the solid).
+// `very_long` counts the sides over 3 c max(φ): a few triangles spanning a thin part or a tight
+// bend, too few for the share. They make a round refine (a finer round follows) but do not enter
+// the choice between finished rounds: where 1 hop still has defects, counting them there made the
+// choice fall on finer meshes with more holes and pieces (femur, lion-head, pig, spool of
+// libcgal-demo: topology further from the source's). Measured per round (3 / 2 / 1 hops, adaptive off, 2026-12-21): 0
+// very long sides on the 9 fixture shapes' 20k blue-noise meshes, with or without 0.2-spacing
+// noise, at every hop count (largest side 2.94 c max(φ)); a flat ellipsoid (1, 0.3, 0.1, 1e5
+// points, rim lfs 2.2 spacings) 22 / 0 / 0 with mesh -> surface 6.6 spacings at 3 hops and 0.17 at
+// 2, where the 2% share never fired (88 long sides of 6e5); the vertex sets of libcgal-demo's
+// bear 42 / 14 / 0 (mesh -> source 2.8 -> 0.21 spacings), retinal 78 / 0 (6.4 -> 0.21),
+// refined_elephant 204 / 8 / 0 (3.9 -> 0.18), mech-holes-shark 229 / 12 / 0 (8.2 -> 1.3, the
+// source's topology instead of 4 off), fandisk_large 184 / 2 / 0 (4.4 -> 1.05).
 // Measured share of long sides: <= 0.2% on the 27 fixture meshes (9 shapes, blue-noise, uniform
 // and adaptive samples), 0.07-0.1% on the bunny and kitten; a 162-point icosphere 28% at 3 hops (9
 // sites), 26% at 2, 0 at 1 (its exact triangulation).
 struct RoundScore {
   std::size_t defects = 0;
+  std::size_t very_long = 0;
   std::size_t unused = 0;  ///< working points in no triangle
 };
 RoundScore round_score(const ReconstructDiagnostics& d, const MeshChecks& checks, std::size_t triangle_sides) {
   const bool many_long = 50 * d.long_sides > triangle_sides;
-  return {d.split_components + d.unflagged_loops + (many_long ? 1 : 0), checks.unused};
+  return {d.split_components + d.unflagged_loops + (many_long ? 1 : 0), d.very_long_sides, checks.unused};
 }
 
 MeshChecks check_mesh(const CsrGraph& graph, std::span<const index_t> triangles,
@@ -487,7 +510,9 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
       ReconstructedMesh m =
           detail::reinsert_points_in_order(points, graph.graph, voronoi.owner, voronoi.hop, site_mesh, options.reinsert,
                                            lfs.normals, lfs.is_boundary, std::move(order), false);
-      out.diagnostics.long_sides = long_sides(points, lfs.phi, options.graph.c, m.mesh.triangles);
+      const LongSides sides = long_sides(points, lfs.phi, options.graph.c, m.mesh.triangles);
+      out.diagnostics.long_sides = sides.long_sides;
+      out.diagnostics.very_long_sides = sides.very_long;
       checks = check_mesh(graph.graph, m.mesh.triangles, m.boundary_loops, lfs.is_boundary);
       return m;
     });
@@ -507,7 +532,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   //    then stops before the reinsertion;
   //  - the final mesh (round_score): many sides that are no graph edge (a site mesh too coarse
   //    for the surface: a 162-point icosphere at 3 hops has 9 sites and cuts through the solid,
-  //    exact at 1 hop), components the graph connects (the bunny00 sample's split-off ear tip at
+  //    exact at 1 hop), or any side three times the graph's reach (a thin part or tight bend), components the graph connects (the bunny00 sample's split-off ear tip at
   //    2 hops is whole at 1), holes without boundary flags.
   // A repeat frees the previous round's results before it builds new ones.
   unsigned hops = options.hops;
@@ -515,7 +540,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     const bool may_refine = options.adaptive_hops && hops > 1;
     if (!run_round(hops, may_refine)) continue;
     scores[hops] = score;
-    if (!may_refine || score.defects == 0) break;
+    if (!may_refine || (score.defects == 0 && score.very_long == 0)) break;
   }
   // 1 hop is not always the best: on noisy scans, and where the sample is too sparse for a part of
   // the surface (parts 2-4 spacings thick), a finer subsample can mesh it worse. So when the last

@@ -63,7 +63,8 @@ struct ReconstructOptions {
   /// When the faces stage finds the sites too sparse for the surface (interior loops, or isolated
   /// sites it had to absorb), subsample again with one hop less (down to 1) and redo the stages up
   /// to the faces; when more than 2% of the final mesh's triangle sides are no graph edge
-  /// (diagnostics long_sides), or the final mesh separates what the neighbourhood graph connects
+  /// (diagnostics long_sides) or one is more than three times the graph's reach
+  /// (very_long_sides), or the final mesh separates what the neighbourhood graph connects
   /// (split_components) or has holes without boundary flags (unflagged_loops), the same from the
   /// subsample to the reinsertion. When the last round (1 hop) still shows such defects, the
   /// coarser rounds are finished too, and one with at most half the defects and at most 0.5% of
@@ -98,6 +99,11 @@ struct ReconstructDiagnostics {
   /// meshes of the fixtures; a large share means triangles that bridge the sample (a site mesh too
   /// coarse for the surface, noise, undersampling). Above 2% adaptive_hops refines the subsample.
   std::size_t long_sides = 0;
+  /// Of those, the sides longer than 3 c max(φ) of their ends: a triangle that spans what no
+  /// graph edge comes near, across a thin part or a tight bend (a flat ellipsoid's rim, the bunny
+  /// sample's ears at 3 hops). 0 on the fixtures' blue-noise and noisy meshes (the largest side
+  /// 2.94 c max(φ)); above 0 adaptive_hops refines the subsample.
+  std::size_t very_long_sides = 0;
   std::size_t mesh_components = 0;   ///< components of the final mesh (through shared vertices)
   /// Components of the final mesh beyond the groups that the neighbourhood graph joins (a pair of
   /// components joins when >= 8 graph edges run between them): the mesh separated one surface.
