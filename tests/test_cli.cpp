@@ -302,6 +302,8 @@ TEST(Cli, ReportHasPerStageMemoryAndTheCountsOfEveryStage) {
   // Long sides (triangles bridging the sample) are counted, and rare on a clean disk.
   ASSERT_TRUE(d.contains("long_sides") && d["long_sides"].is_number_unsigned()) << d.dump();
   EXPECT_LE(50 * d["long_sides"].get<std::size_t>(), 3 * j["triangles"].get<std::size_t>());
+  ASSERT_TRUE(d.contains("very_long_sides") && d["very_long_sides"].is_number_unsigned()) << d.dump();
+  EXPECT_LE(d["very_long_sides"].get<std::size_t>(), d["long_sides"].get<std::size_t>());
   // The final mesh's topology checks: one disk, its rim flagged as boundary by the φ stage.
   ASSERT_TRUE(d.contains("mesh_components") && d.contains("split_components") && d.contains("unflagged_loops")) << d.dump();
   EXPECT_EQ(d["mesh_components"], 1);
