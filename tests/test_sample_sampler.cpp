@@ -133,16 +133,23 @@ TEST(Sampler, TruthPerPointMatchesTheShape) {
   }
 }
 
+// Blue-noise options for the sampler's own tests: no r(s), and a coarse lfs truth (not read here).
+SampleOptions cheap_blue(std::size_t n, std::uint64_t seed = 1) {
+  SampleOptions o;
+  o.n = n;
+  o.seed = seed;
+  o.sampling = Sampling::blue;
+  o.compute_sampling_radius = false;
+  o.lfs.surface_points = 2000;
+  o.lfs.boundary_points = 256;
+  return o;
+}
+
 TEST(Sampler, BlueNoiseRespectsThePoissonRadiusAndCovers) {
   for (Shape s : {Shape::sphere, Shape::disk, Shape::moebius}) {
     SCOPED_TRACE(std::string(shape_name(s)));
     const ShapeParams p = normalized({s, 0, 0, 0});
-    SampleOptions o;
-    o.n = 5000;
-    o.sampling = Sampling::blue;
-    o.compute_sampling_radius = false;
-    o.lfs.surface_points = 2000;
-    o.lfs.boundary_points = 256;
+    const SampleOptions o = cheap_blue(5000);
     const SurfaceSample smp = sample_surface(p, o);
     ASSERT_EQ(smp.cloud.size(), o.n);
     ASSERT_GT(smp.poisson_radius, 0);
@@ -186,13 +193,7 @@ TEST(Sampler, BlueNoiseCoversTheBoundaryCurves) {
     for (std::uint64_t seed : {1u, 2u}) {
       SCOPED_TRACE(std::string(shape_name(sh)) + " seed " + std::to_string(seed));
       const ShapeParams p = normalized({sh, 0, 0, 0});
-      SampleOptions o;
-      o.n = 5000;
-      o.seed = seed;
-      o.sampling = Sampling::blue;
-      o.compute_sampling_radius = false;
-      o.lfs.surface_points = 2000;
-      o.lfs.boundary_points = 256;
+      const SampleOptions o = cheap_blue(5000, seed);
       const SurfaceSample smp = sample_surface(p, o);
       ASSERT_EQ(smp.cloud.size(), o.n);
       EXPECT_GE(min_pair_distance(smp.cloud.xyz, o.n), smp.poisson_radius);

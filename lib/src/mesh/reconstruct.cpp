@@ -142,14 +142,16 @@ constexpr std::size_t kMinCrossEdges = 8;
 // bend, too few for the share. They make a round refine (a finer round follows) but do not enter
 // the choice between finished rounds: where 1 hop still has defects, counting them there made the
 // choice fall on finer meshes with more holes and pieces (femur, lion-head, pig, spool of
-// libcgal-demo: topology further from the source's). Measured per round (3 / 2 / 1 hops, adaptive off, 2026-12-21): 0
-// very long sides on the 9 fixture shapes' 20k blue-noise meshes, with or without 0.2-spacing
-// noise, at every hop count (largest side 2.94 c max(φ)); a flat ellipsoid (1, 0.3, 0.1, 1e5
-// points, rim lfs 2.2 spacings) 22 / 0 / 0 with mesh -> surface 6.6 spacings at 3 hops and 0.17 at
-// 2, where the 2% share never fired (88 long sides of 6e5); the vertex sets of libcgal-demo's
-// bear 42 / 14 / 0 (mesh -> source 2.8 -> 0.21 spacings), retinal 78 / 0 (6.4 -> 0.21),
-// refined_elephant 204 / 8 / 0 (3.9 -> 0.18), mech-holes-shark 229 / 12 / 0 (8.2 -> 1.3, the
-// source's topology instead of 4 off), fandisk_large 184 / 2 / 0 (4.4 -> 1.05).
+// libcgal-demo: topology further from the source's). Very long sides per round (3 / 2 / 1 hops,
+// adaptive off, 2026-12-21): 0 on the 9 fixture shapes' 20k blue-noise meshes, with or without
+// 0.2-spacing noise (largest side 2.94 c max(φ)), and on 1e6-point blue-noise hemisphere and
+// jittered torus; a flat ellipsoid (1, 0.3, 0.1; 1e5 points, rim lfs 2.2 spacings) 22 / 0 / 0,
+// mesh -> surface 6.6 spacings at 3 hops and 0.17 at 2, where the 2% share never fired (88 long
+// sides of 6e5); the vertices of libcgal-demo's bunny00 391 / 2 / 0. Against the rule without
+// them, on the vertices of libcgal-demo's 139 meshes, 5 meshes change, none in topology: mesh ->
+// source bunny00 1.77 -> 0.20 spacings, bear_bis 3.72 -> 0.14, refined_elephant 0.90 -> 0.18,
+// mech-holes-shark 4.61 -> 1.31 (holes: the same); of the 31 scans 3 change (hippo2.ply 193 -> 4
+// points unused and 3 -> 6 loops, poste_france.xyz 132 -> 50 and 1 -> 3, fin90 0 -> 2 unused).
 // Measured share of long sides: <= 0.2% on the 27 fixture meshes (9 shapes, blue-noise, uniform
 // and adaptive samples), 0.07-0.1% on the bunny and kitten; a 162-point icosphere 28% at 3 hops (9
 // sites), 26% at 2, 0 at 1 (its exact triangulation).
@@ -532,7 +534,8 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
   //    then stops before the reinsertion;
   //  - the final mesh (round_score): many sides that are no graph edge (a site mesh too coarse
   //    for the surface: a 162-point icosphere at 3 hops has 9 sites and cuts through the solid,
-  //    exact at 1 hop), or any side three times the graph's reach (a thin part or tight bend), components the graph connects (the bunny00 sample's split-off ear tip at
+  //    exact at 1 hop), or any side three times the graph's reach (a thin part or tight bend),
+  //    components the graph connects (the bunny00 sample's split-off ear tip at
   //    2 hops is whole at 1), holes without boundary flags.
   // A repeat frees the previous round's results before it builds new ones.
   unsigned hops = options.hops;

@@ -100,8 +100,8 @@ struct ReconstructDiagnostics {
   /// coarse for the surface, noise, undersampling). Above 2% adaptive_hops refines the subsample.
   std::size_t long_sides = 0;
   /// Of those, the sides longer than 3 c max(φ) of their ends: a triangle that spans what no
-  /// graph edge comes near, across a thin part or a tight bend (a flat ellipsoid's rim, the bunny
-  /// sample's ears at 3 hops). 0 on the fixtures' blue-noise and noisy meshes (the largest side
+  /// graph edge comes near, across a thin part or a tight bend (a flat ellipsoid's rim, bunny00's
+  /// ear tip at 2 hops). 0 on the fixtures' blue-noise and noisy meshes (the largest side
   /// 2.94 c max(φ)); above 0 adaptive_hops refines the subsample.
   std::size_t very_long_sides = 0;
   std::size_t mesh_components = 0;   ///< components of the final mesh (through shared vertices)
