@@ -7,9 +7,12 @@
 // where they do not yet, the DISABLED_ tests below carry the measured values.
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
+#include <cmath>
 #include <map>
 #include <string>
 #include <tuple>
+#include <vector>
 
 #include "lfsrecon/eval/evaluate.hpp"
 #include "lfsrecon/mesh/reconstruct.hpp"
@@ -235,6 +238,48 @@ TEST(FlatEllipsoid, AVeryLongSideRefinesTheSubsample) {
   EXPECT_LE(e.mesh_to_surface->max, 0.5);
   ASSERT_TRUE(e.folded_faces.has_value());
   EXPECT_EQ(*e.folded_faces, 0u);
+}
+
+// Known gap (measured 2026-12-21): real holes a few sites across are closed. A 20k blue-noise
+// sphere with the points within r spacings of 7 centres cut out comes out closed, 0 loops and no
+// warning, for every r measured from 3 to 8 (at 3-3.5 the run stays at 3 hops; from 4 on it
+// refines to 1 hop, and the faces stage fills all 7 loops there: the rim sites' umbrellas span
+// most of such a hole, so its loop has too few open wedges to count as boundary). libcgal-demo's
+// holes.off loses 6 inner holes the same way. Tried: keep a loop open when half its sites are
+// flagged and no certified adjacency spans it (no chord between non-consecutive sites). Its rims
+// have no chords (7 / 7 holes open from r = 4.5, holes.off 5 of 7 loops), but the random gaps of
+// area-uniform samples look the same: 3 of the 8 correct 1e5-point uniform samples of closed
+// libcgal-demo meshes (armadillo, homer, refined_elephant) got a false hole, so it was not kept.
+TEST(SphereWithHoles, DISABLED_HolesAFewSitesAcrossStayOpen) {
+  const ShapeParams p = normalized({Shape::sphere, 0, 0, 0});
+  SampleOptions so;
+  so.n = 20000;
+  so.sampling = Sampling::blue;
+  so.compute_sampling_radius = false;
+  const SurfaceSample s = sample_surface(p, so);
+  const double r = 5 * s.spacing;
+  const double c = std::sqrt(1.0 / 3.0);
+  const std::vector<Eigen::Vector3d> centres = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {-1, 0, 0},
+                                                {0, -1, 0}, {0, 0, -1}, {c, c, c}};
+  std::vector<double> xyz;
+  for (std::size_t i = 0; i < s.cloud.size(); ++i) {
+    const Eigen::Vector3d x(s.cloud.xyz[3 * i], s.cloud.xyz[3 * i + 1], s.cloud.xyz[3 * i + 2]);
+    bool cut = false;
+    for (const Eigen::Vector3d& q : centres) cut = cut || (x - q).norm() < r;
+    if (!cut) xyz.insert(xyz.end(), {x.x(), x.y(), x.z()});
+  }
+  const PointView view(xyz.data(), xyz.size() / 3);
+  const Reconstruction rec = reconstruct(view, {});
+  EvalOptions eo;
+  eo.points = view;
+  const MeshEvaluation e = evaluate_mesh(rec.mesh, eo);
+  EXPECT_EQ(e.topology.boundary_loops, centres.size());
+  EXPECT_EQ(rec.boundary_loops.size(), centres.size());
+  EXPECT_EQ(e.topology.euler_characteristic, 2 - static_cast<std::int64_t>(centres.size()));
+  EXPECT_EQ(e.topology.components, 1u);
+  EXPECT_EQ(e.topology.non_manifold_edges + e.topology.non_manifold_vertices, 0u);
+  ASSERT_TRUE(e.points_used.has_value());
+  EXPECT_GE(*e.points_used, 0.999);
 }
 
 }  // namespace
