@@ -208,17 +208,22 @@ TEST_P(Uniform, ManifoldWithExactTopology) {
 INSTANTIATE_TEST_SUITE_P(Shapes, Uniform, ::testing::Values(Shape::sphere, Shape::disk, Shape::moebius),
                          shape_label);
 
+// n blue-noise points of p, without the (costly) sampling radius.
+SurfaceSample blue_sample(const ShapeParams& p, std::size_t n) {
+  SampleOptions so;
+  so.n = n;
+  so.sampling = Sampling::blue;
+  so.compute_sampling_radius = false;
+  return sample_surface(p, so);
+}
+
 // A flat ellipsoid (1, 0.3, 0.12), 40k blue-noise points: the rim's lfs is about 2.2 spacings. At
 // 3 hops a few site triangles span the rim (28 sides over 3 c max(φ), the largest 5.6; mesh ->
 // surface 5.4 spacings, 16 folded faces), too few for the 2% share of long sides; since a very
 // long side counts as a defect the run refines to 2 hops, where no side is long.
 TEST(FlatEllipsoid, AVeryLongSideRefinesTheSubsample) {
   const ShapeParams p = normalized({Shape::ellipsoid, 1, 0.3, 0.12});
-  SampleOptions so;
-  so.n = 40000;
-  so.sampling = Sampling::blue;
-  so.compute_sampling_radius = false;
-  const SurfaceSample s = sample_surface(p, so);
+  const SurfaceSample s = blue_sample(p, 40000);
   ReconstructOptions coarse;
   coarse.adaptive_hops = false;
   const Reconstruction at3 = reconstruct(s.cloud.view(), coarse);
@@ -252,11 +257,7 @@ TEST(FlatEllipsoid, AVeryLongSideRefinesTheSubsample) {
 // libcgal-demo meshes (armadillo, homer, refined_elephant) got a false hole, so it was not kept.
 TEST(SphereWithHoles, DISABLED_HolesAFewSitesAcrossStayOpen) {
   const ShapeParams p = normalized({Shape::sphere, 0, 0, 0});
-  SampleOptions so;
-  so.n = 20000;
-  so.sampling = Sampling::blue;
-  so.compute_sampling_radius = false;
-  const SurfaceSample s = sample_surface(p, so);
+  const SurfaceSample s = blue_sample(p, 20000);
   const double r = 5 * s.spacing;
   const double c = std::sqrt(1.0 / 3.0);
   const std::vector<Eigen::Vector3d> centres = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {-1, 0, 0},
