@@ -245,20 +245,19 @@ TEST(FlatEllipsoid, AVeryLongSideRefinesTheSubsample) {
   EXPECT_EQ(*e.folded_faces, 0u);
 }
 
-// Known gap (measured 2026-12-21): real holes a few sites across are closed. A 20k blue-noise
-// sphere with the points within r spacings of 7 centres cut out comes out closed, 0 loops and no
-// warning, for every r measured from 3 to 8 (at 3-3.5 the run stays at 3 hops; from 4 on it
-// refines to 1 hop, and the faces stage fills all 7 loops there: the rim sites' umbrellas span
-// most of such a hole, so its loop has too few open wedges to count as boundary). libcgal-demo's
-// holes.off loses 6 inner holes the same way. Tried: keep a loop open when half its sites are
-// flagged and no certified adjacency spans it (no chord between non-consecutive sites). Its rims
-// have no chords (7 / 7 holes open from r = 4.5, holes.off 5 of 7 loops), but the random gaps of
-// area-uniform samples look the same: 3 of the 8 correct 1e5-point uniform samples of closed
-// libcgal-demo meshes (armadillo, homer, refined_elephant) got a false hole, so it was not kept.
-TEST(SphereWithHoles, DISABLED_HolesAFewSitesAcrossStayOpen) {
+// Real holes a few sites across: a 20k blue-noise sphere with the points within r spacings of 7
+// centres cut out. The faces stage used to fill every such loop (0 loops, no warning, for each r
+// from 3 to 8: the rim sites' umbrellas span most of a hole, so its loop has too few open wedges
+// to count as boundary). Now a loop whose sites' regions all hold flagged points stays open when
+// its patch would cover an empty disk of more than 2.5 local spacings: the holes measure 3.4-3.8
+// spacings at r = 5 and 5.5-6.0 at r = 8, the fills on area-uniform samples of 13 libcgal-demo
+// meshes at most 1.9 (site_faces.cpp). Measured loops (of 7): r = 4: 5, r = 5: 6, r = 6, 7, 8, 10: 7.
+// Below r = 4 a hole is narrower than the sites' spacing at 3 hops and the umbrellas close it
+// by consensus (r = 3: 0 loops), which no fill rule sees: the known limit.
+std::vector<double> sphere_with_holes(double radius_in_spacings, std::size_t n) {
   const ShapeParams p = normalized({Shape::sphere, 0, 0, 0});
-  const SurfaceSample s = blue_sample(p, 20000);
-  const double r = 5 * s.spacing;
+  const SurfaceSample s = blue_sample(p, n);
+  const double r = radius_in_spacings * s.spacing;
   const double c = std::sqrt(1.0 / 3.0);
   const std::vector<Eigen::Vector3d> centres = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {-1, 0, 0},
                                                 {0, -1, 0}, {0, 0, -1}, {c, c, c}};
@@ -269,18 +268,37 @@ TEST(SphereWithHoles, DISABLED_HolesAFewSitesAcrossStayOpen) {
     for (const Eigen::Vector3d& q : centres) cut = cut || (x - q).norm() < r;
     if (!cut) xyz.insert(xyz.end(), {x.x(), x.y(), x.z()});
   }
+  return xyz;
+}
+
+void expect_seven_holes(const std::vector<double>& xyz) {
   const PointView view(xyz.data(), xyz.size() / 3);
   const Reconstruction rec = reconstruct(view, {});
   EvalOptions eo;
   eo.points = view;
   const MeshEvaluation e = evaluate_mesh(rec.mesh, eo);
-  EXPECT_EQ(e.topology.boundary_loops, centres.size());
-  EXPECT_EQ(rec.boundary_loops.size(), centres.size());
-  EXPECT_EQ(e.topology.euler_characteristic, 2 - static_cast<std::int64_t>(centres.size()));
+  EXPECT_EQ(e.topology.boundary_loops, 7u);
+  EXPECT_EQ(rec.boundary_loops.size(), 7u);
+  EXPECT_EQ(e.topology.euler_characteristic, 2 - 7);
   EXPECT_EQ(e.topology.components, 1u);
   EXPECT_EQ(e.topology.non_manifold_edges + e.topology.non_manifold_vertices, 0u);
+  EXPECT_GE(rec.diagnostics.faces.holes_kept_open, 1u);
   ASSERT_TRUE(e.points_used.has_value());
   EXPECT_GE(*e.points_used, 0.999);
 }
+
+TEST(SphereWithHoles, HolesSixSpacingsAcrossStayOpen) { expect_seven_holes(sphere_with_holes(6, 20000)); }
+TEST(SphereWithHoles, HolesEightSpacingsAcrossStayOpen) { expect_seven_holes(sphere_with_holes(8, 20000)); }
+// The rule is what keeps them open: without it (hole_empty_radius 0) every hole is filled again.
+TEST(SphereWithHoles, WithoutTheEmptyDiskRuleTheHolesAreFilled) {
+  const std::vector<double> xyz = sphere_with_holes(8, 20000);
+  ReconstructOptions o;
+  o.faces.hole_empty_radius = 0;
+  const Reconstruction rec = reconstruct(PointView(xyz.data(), xyz.size() / 3), o);
+  EXPECT_EQ(rec.diagnostics.faces.holes_kept_open, 0u);
+  EXPECT_LT(rec.boundary_loops.size(), 7u);
+}
+// The limit: at r = 5 one of the seven holes is still filled (6 loops), at r = 4 two.
+TEST(SphereWithHoles, DISABLED_HolesFiveSpacingsAcrossStayOpen) { expect_seven_holes(sphere_with_holes(5, 20000)); }
 
 }  // namespace

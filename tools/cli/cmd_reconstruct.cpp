@@ -138,7 +138,7 @@ nlohmann::json diagnostics_json(const Reconstruction& r, const ReconstructArgs& 
                      {"sites", d.adjacency.sites}, {"witnessed_pairs", d.adjacency.witnessed_pairs},
                      {"witness_edges", d.adjacency.witness_edges}, {"unowned_points", d.adjacency.unowned_points}}},
       {"faces", {{"consensus_triangles", d.faces.consensus_triangles}, {"holes_filled", d.faces.holes_filled},
-                 {"holes_not_filled", d.faces.holes_not_filled}, {"pinch_triangles_removed", d.faces.pinch_triangles_removed},
+                 {"holes_not_filled", d.faces.holes_not_filled}, {"holes_kept_open", d.faces.holes_kept_open}, {"pinch_triangles_removed", d.faces.pinch_triangles_removed},
                  {"components", d.faces.components}, {"non_orientable_components", d.faces.non_orientable_components},
                  {"sites", d.faces.sites}, {"degenerate_sites", d.faces.degenerate_sites},
                  {"truncated_umbrellas", d.faces.truncated_umbrellas}, {"proposed_wedges", d.faces.proposed_wedges},

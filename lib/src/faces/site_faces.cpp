@@ -8,6 +8,7 @@
 #include <limits>
 #include <numbers>
 #include <string>
+#include <tuple>
 #include <unordered_map>
 
 #include <tbb/blocked_range.h>
@@ -118,6 +119,67 @@ double max_angle(const Vec3& a, const Vec3& b, const Vec3& c) {
   if (l2 > l0) std::swap(l0, l2);
   const double cosv = (l1 + l2 - l0) / (2.0 * std::sqrt(l1 * l2));
   return std::acos(std::clamp(cosv, -1.0, 1.0));
+}
+
+// Radius of the largest empty disk a fill patch leaves, in local sample spacings. The sample points
+// near the loop are those of the regions of its sites and of their certified neighbours; the
+// spacing is their median distance to the 6th nearest of them, times sqrt(pi / 6) (the radius of a
+// disk holding 6 points is sqrt(6 / (pi rho)), so this is 1 / sqrt(rho) for density rho); the empty
+// radius is the largest distance, in the plane of a patch triangle, from points of a grid on it to
+// the nearest of those points (points farther off the plane than the triangle is long belong to
+// another sheet and are skipped). In-plane distances, so that a coarse patch on a curved surface
+// is not empty merely because its chords lie below the points. Cost: O(q r + g r) for r points,
+// q <= 128 spacing queries and g = 21 grid points per patch triangle.
+double empty_radius_in_spacings(const std::vector<index_t>& loop, const std::vector<Triangle>& patch,
+                                const std::vector<Vec3>& pos, const PointView& points, const SiteAdjacency& adjacency,
+                                std::vector<index_t>& near, std::vector<Vec3>& rp, std::vector<double>& d2) {
+  const CsrGraph& g = adjacency.graph;
+  near.assign(loop.begin(), loop.end());
+  for (const index_t s : loop)
+    for (const index_t q : g.neighbours_of(s)) near.push_back(q);
+  std::sort(near.begin(), near.end());
+  near.erase(std::unique(near.begin(), near.end()), near.end());
+  rp.clear();
+  for (const index_t s : near)
+    for (std::size_t r = adjacency.region_offsets[s]; r < adjacency.region_offsets[s + 1]; ++r)
+      rp.push_back(points.point(adjacency.region_points[r]));
+  if (rp.size() < 8) return 0;
+  // By coordinates, so that the sampled queries, and the result, do not depend on the input order.
+  std::sort(rp.begin(), rp.end(), [](const Vec3& a, const Vec3& b) {
+    return std::tie(a[0], a[1], a[2]) < std::tie(b[0], b[1], b[2]);
+  });
+  std::vector<double> spacing;
+  const std::size_t step = (rp.size() + 127) / 128;
+  for (std::size_t i = 0; i < rp.size(); i += step) {
+    d2.clear();
+    for (std::size_t j = 0; j < rp.size(); ++j)
+      if (j != i) d2.push_back((rp[i] - rp[j]).squaredNorm());
+    std::nth_element(d2.begin(), d2.begin() + 5, d2.end());
+    spacing.push_back(std::sqrt(d2[5] * std::numbers::pi / 6));
+  }
+  std::nth_element(spacing.begin(), spacing.begin() + static_cast<std::ptrdiff_t>(spacing.size() / 2), spacing.end());
+  const double h = spacing[spacing.size() / 2];
+  if (!(h > 0)) return 0;
+  double empty2 = 0;
+  for (const Triangle& t : patch) {
+    const Vec3 &a = pos[t[0]], &b = pos[t[1]], &c = pos[t[2]];
+    const Vec3 nt = (b - a).cross(c - a);
+    if (!(nt.norm() > 0)) continue;
+    const Vec3 nu = nt.normalized();
+    const double reach = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+    for (int i = 1; i < 8; ++i)
+      for (int j = 1; i + j < 8; ++j) {
+        const Vec3 x = a + (b - a) * (i / 8.0) + (c - a) * (j / 8.0);
+        double best = std::numeric_limits<double>::infinity();
+        for (const Vec3& q : rp) {
+          const Vec3 d = q - x;
+          const double z = d.dot(nu);
+          if (std::abs(z) <= reach) best = std::min(best, d.squaredNorm() - z * z);
+        }
+        if (std::isfinite(best)) empty2 = std::max(empty2, best);
+      }
+  }
+  return std::sqrt(empty2) / h;
 }
 
 // Min-max-angle triangulation of a polygon loop (site-local ids) by O(m^3) dynamic programming.
@@ -412,6 +474,8 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     throw Error(ErrorCode::invalid_argument, "site_faces: theta_open_deg must be in (0, 360], max_circumradius_ratio > 0");
   if (!(options.max_slit_width > 0 && std::isfinite(options.max_slit_width)))
     throw Error(ErrorCode::invalid_argument, "site_faces: max_slit_width must be a positive finite number");
+  if (!(options.hole_empty_radius >= 0 && std::isfinite(options.hole_empty_radius)))
+    throw Error(ErrorCode::invalid_argument, "site_faces: hole_empty_radius must be a finite number >= 0");
   for (const index_t s : adjacency.sites)
     if (s >= n) throw Error(ErrorCode::invalid_argument, "site_faces: a site index is >= the point count");
 
@@ -613,7 +677,13 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
       if (tris[t][e] == a && tris[t][(e + 1) % 3] == b) return true;
     return false;
   };
+  // Sites on the rim of a hole kept open (below): boundary evidence from then on.
+  std::vector<std::uint8_t> hole_rim(m, 0);
+  std::vector<index_t> near_scratch;
+  std::vector<Vec3> point_scratch;
+  std::vector<double> dist_scratch;
   auto site_open_evidence = [&](index_t s) {
+    if (hole_rim[s]) return true;
     if (use_flags && !site_flag[s]) return false;
     for (std::uint32_t p = 0; p < U.size[s]; ++p)
       if (U.state[cand_off[s] + p] == 0) return true;
@@ -664,6 +734,21 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
       }
       add.clear();
       if (!triangulate_loop(loop, pos, edge_tri, tri3, add, up)) return;
+    }
+    // A real hole, not a disagreement: every site's region holds a boundary-flagged point and the
+    // patch would cover an empty disk of more than hole_empty_radius local spacings. Inside a
+    // disagreement hole the loop's regions hold sample points all over the patch. Measured (largest
+    // empty radius of a fill on a loop of flagged sites, in spacings): 1.2-1.9 on area-uniform 1e5
+    // samples of 13 libcgal-demo meshes at every hop count (up to 3.5 with one site unflagged), so
+    // all sites must be flagged; 3.4-3.8 and 5.5-6.0 for holes of 5 and 8 spacings' radius in a
+    // blue-noise sphere, which the fill used to close.
+    if (use_flags && options.hole_empty_radius > 0 && adjacency.region_offsets.size() == m + 1 &&
+        std::all_of(loop.begin(), loop.end(), [&](index_t s) { return site_flag[s] != 0; }) &&
+        empty_radius_in_spacings(loop, add, pos, points, adjacency, near_scratch, point_scratch, dist_scratch) >
+            options.hole_empty_radius) {
+      ++diag.holes_kept_open;
+      for (const index_t s : loop) hole_rim[s] = 1;
+      return;
     }
     if (long_loop) {
       // Longer than max_fill_loop: only a slit (no patch edge longer than max_slit_width times the

@@ -27,7 +27,10 @@
 //    max_slit_width times its longest loop edge - and, flags being given, fewer than half its sites'
 //    regions hold a flagged point (rows of disagreeing umbrellas leave such slits on regular mesh
 //    vertex sets, 13-17 sites long on libcgal-demo's knot1 and fandisk; a real narrow hole's rim
-//    is flagged: 0.69 of the sites on mech-holes-shark's, 0-0.24 on those slits). Filling: min-max-angle dynamic
+//    is flagged: 0.69 of the sites on mech-holes-shark's, 0-0.24 on those slits). No loop is filled
+//    whose sites' regions all hold flagged points when the patch would cover an empty disk of
+//    more than hole_empty_radius local spacings: that is a real hole a few sites across (a
+//    disagreement hole's regions cover its patch with points). Filling: min-max-angle dynamic
 //    programme over triangulations of the loop, triangles positively oriented in the loop's Newell
 //    plane, never creating an edge that exists; the patch must agree with the BFS orientation of
 //    every triangle on the loop (else the loop runs around a fold and gluing a disk would make the
@@ -66,6 +69,10 @@ struct SiteFacesOptions {
   std::size_t max_fill_loop_narrow = 48;  ///< longest slit filled (loops longer than max_fill_loop: see above)
   double max_slit_width = 2.0;            ///< slit: every edge of the patch <= this x the loop's longest edge
   int repair_rounds = 3;                ///< rounds of (pinch removal, fill) after the umbrella fill
+  /// A loop whose sites' regions all hold boundary-flagged points is left open when its fill would
+  /// cover an empty disk of more than this many local sample spacings (a real hole; see
+  /// site_faces.cpp). 0: every eligible loop is filled.
+  double hole_empty_radius = 2.5;
 };
 
 struct SiteFacesDiagnostics {
@@ -78,6 +85,7 @@ struct SiteFacesDiagnostics {
   std::size_t holes_filled = 0;
   std::size_t fill_triangles = 0;
   std::size_t holes_not_filled = 0;       ///< loops of the result that are short and interior-looking (fill refused)
+  std::size_t holes_kept_open = 0;        ///< fills refused because the patch would cover an empty, flagged hole
   /// Loops of the result, of any length, with fewer than half their sites showing boundary
   /// evidence: holes the rules could not close. Measured 0 on the nine 20k blue-noise fixtures;
   /// > 0 where the sites are too sparse for the surface (bunny and kitten scans at hops 3, whose
