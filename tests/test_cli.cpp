@@ -297,6 +297,9 @@ TEST(Cli, ReportHasPerStageMemoryAndTheCountsOfEveryStage) {
   EXPECT_EQ(d["adjacency"]["sites"], d["sites"]);
   EXPECT_EQ(d["faces"]["sites"], d["sites"]);
   EXPECT_GT(d["faces"]["consensus_triangles"].get<std::size_t>(), 0u);
+  // A disk has no hole to keep open (its rim is the sample's front, not a loop the fill sees).
+  ASSERT_TRUE(d["faces"].contains("holes_kept_open")) << d["faces"].dump();
+  EXPECT_EQ(d["faces"]["holes_kept_open"], 0);
   EXPECT_EQ(d["reinsert"]["inserted"].get<std::size_t>() + d["sites"].get<std::size_t>() + d["unused_points"].get<std::size_t>(),
             2000u);
   // Long sides (triangles bridging the sample) are counted, and rare on a clean disk.
