@@ -741,7 +741,11 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     // empty radius of a fill on a loop of flagged sites, in spacings): 1.2-1.9 on area-uniform 1e5
     // samples of 13 libcgal-demo meshes at every hop count (up to 3.5 with one site unflagged), so
     // all sites must be flagged; 3.4-3.8 and 5.5-6.0 for holes of 5 and 8 spacings' radius in a
-    // blue-noise sphere, which the fill used to close.
+    // blue-noise sphere, which the fill used to close. Why 2.5 and not lower: in a uniform random
+    // sample an empty disk of radius r (in spacings) has probability ~exp(-pi r^2) per spacing
+    // squared, so the largest gap of N points grows as sqrt(ln N / pi): 1.9 at 1e5 (as measured),
+    // 2.1 at 1e6, 2.3 at 3e7; 2.5 is reached only past 3e8 points (1e6-point uniform samples of
+    // armadillo and bull: 1241 and 611 fills, none kept open).
     if (use_flags && options.hole_empty_radius > 0 && adjacency.region_offsets.size() == m + 1 &&
         std::all_of(loop.begin(), loop.end(), [&](index_t s) { return site_flag[s] != 0; }) &&
         empty_radius_in_spacings(loop, add, pos, points, adjacency, near_scratch, point_scratch, dist_scratch) >
