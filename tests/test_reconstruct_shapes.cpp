@@ -251,13 +251,20 @@ TEST(FlatEllipsoid, AVeryLongSideRefinesTheSubsample) {
 // to count as boundary). Now a loop whose sites' regions all hold flagged points stays open when
 // its patch would cover an empty disk of more than 2.5 local spacings: the holes measure 3.4-3.8
 // spacings at r = 5 and 5.5-6.0 at r = 8, the fills on area-uniform samples of 13 libcgal-demo
-// meshes at most 1.9 (site_faces.cpp). Measured loops (of 7): r = 4: 5, r = 5: 6, r = 6, 7, 8, 10: 7.
+// meshes at most 1.9 (site_faces.cpp; with one or two rim sites unflagged, 4 spacings).
+// Measured loops (of 7): r = 4: 5, r = 5: 6, r = 6, 7, 8, 10: 7.
 // Below r = 4 a hole is narrower than the sites' spacing at 3 hops and the umbrellas close it
 // by consensus (r = 3: 0 loops), which no fill rule sees: the known limit.
-std::vector<double> sphere_with_holes(double radius_in_spacings, std::size_t n) {
+// radius: in units of the sample's spacing (blue noise), or absolute when `absolute`.
+std::vector<double> sphere_with_holes(double radius, std::size_t n, Sampling sampling = Sampling::blue,
+                                      bool absolute = false) {
   const ShapeParams p = normalized({Shape::sphere, 0, 0, 0});
-  const SurfaceSample s = blue_sample(p, n);
-  const double r = radius_in_spacings * s.spacing;
+  SampleOptions so;
+  so.n = n;
+  so.sampling = sampling;
+  so.compute_sampling_radius = false;
+  const SurfaceSample s = sample_surface(p, so);
+  const double r = absolute ? radius : radius * s.spacing;
   const double c = std::sqrt(1.0 / 3.0);
   const std::vector<Eigen::Vector3d> centres = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {-1, 0, 0},
                                                 {0, -1, 0}, {0, 0, -1}, {c, c, c}};
@@ -289,6 +296,13 @@ void expect_seven_holes(const std::vector<double>& xyz) {
 
 TEST(SphereWithHoles, HolesSixSpacingsAcrossStayOpen) { expect_seven_holes(sphere_with_holes(6, 20000)); }
 TEST(SphereWithHoles, HolesEightSpacingsAcrossStayOpen) { expect_seven_holes(sphere_with_holes(8, 20000)); }
+// An area-uniform random sample, holes of the same size (0.168 = 8 blue-noise spacings of 20k
+// points, 6.7 sqrt(area / n)): one or two rim sites of a hole may lack a flagged point there, so
+// the loop counts through hole_empty_radius_most_flagged (measured: 2 of 7 loops with the
+// all-flagged rule alone, 7 with it).
+TEST(SphereWithHoles, UniformRandomSampleHolesEightSpacingsAcrossStayOpen) {
+  expect_seven_holes(sphere_with_holes(0.168, 20000, Sampling::uniform, true));
+}
 // The rule is what keeps them open: without it (hole_empty_radius 0) every hole is filled again.
 TEST(SphereWithHoles, WithoutTheEmptyDiskRuleTheHolesAreFilled) {
   const std::vector<double> xyz = sphere_with_holes(8, 20000);

@@ -474,8 +474,10 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     throw Error(ErrorCode::invalid_argument, "site_faces: theta_open_deg must be in (0, 360], max_circumradius_ratio > 0");
   if (!(options.max_slit_width > 0 && std::isfinite(options.max_slit_width)))
     throw Error(ErrorCode::invalid_argument, "site_faces: max_slit_width must be a positive finite number");
-  if (!(options.hole_empty_radius >= 0 && std::isfinite(options.hole_empty_radius)))
-    throw Error(ErrorCode::invalid_argument, "site_faces: hole_empty_radius must be a finite number >= 0");
+  if (!(options.hole_empty_radius >= 0 && std::isfinite(options.hole_empty_radius) &&
+        options.hole_empty_radius_most_flagged >= 0 && std::isfinite(options.hole_empty_radius_most_flagged)))
+    throw Error(ErrorCode::invalid_argument,
+                "site_faces: hole_empty_radius and hole_empty_radius_most_flagged must be finite numbers >= 0");
   for (const index_t s : adjacency.sites)
     if (s >= n) throw Error(ErrorCode::invalid_argument, "site_faces: a site index is >= the point count");
 
@@ -735,21 +737,27 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
       add.clear();
       if (!triangulate_loop(loop, pos, edge_tri, tri3, add, up)) return;
     }
-    // A real hole, not a disagreement: every site's region holds a boundary-flagged point and the
-    // patch would cover an empty disk of more than hole_empty_radius local spacings. Inside a
-    // disagreement hole the loop's regions hold sample points all over the patch. Measured (largest
-    // empty radius of a fill on a loop of flagged sites, in spacings): 1.2-1.9 on area-uniform 1e5
-    // samples of 13 libcgal-demo meshes at every hop count (up to 3.5 with one site unflagged), so
-    // all sites must be flagged; 3.4-3.8 and 5.5-6.0 for holes of 5 and 8 spacings' radius in a
-    // blue-noise sphere, which the fill used to close. Why 2.5 and not lower: in a uniform random
-    // sample an empty disk of radius r (in spacings) has probability ~exp(-pi r^2) per spacing
-    // squared, so the largest gap of N points grows as sqrt(ln N / pi): 1.9 at 1e5 (as measured),
-    // 2.1 at 1e6, 2.3 at 3e7; 2.5 is reached only past 3e8 points (1e6-point uniform samples of
-    // armadillo and bull: 1241 and 611 fills, none kept open).
-    if (use_flags && options.hole_empty_radius > 0 && adjacency.region_offsets.size() == m + 1 &&
-        std::all_of(loop.begin(), loop.end(), [&](index_t s) { return site_flag[s] != 0; }) &&
+    // A real hole, not a disagreement: the loop's sites' regions hold boundary-flagged points and
+    // the patch would cover an empty disk of more than hole_empty_radius local spacings (all sites
+    // flagged) or hole_empty_radius_most_flagged (one or two, at most a quarter, unflagged: flags
+    // along a rim of a random sample have gaps). Inside a disagreement hole the loop's regions hold
+    // sample points all over the patch. Measured (largest empty radius of a fill, in spacings, on
+    // area-uniform 1e5 samples of 13 libcgal-demo meshes at every hop count): all sites flagged
+    // 1.2-1.9; one or two unflagged up to 3.5 (a 3-hop round); holes of 5 and 8 spacings' radius
+    // cut out of a blue-noise sphere 3.4-3.8 and 5.5-6.0, of 8 in a uniform random one 5.5-6.5
+    // with 1-2 rim sites unflagged - all of which the fill used to close. Why 2.5 and not lower:
+    // in a uniform random sample an empty disk of radius r (in spacings) has probability
+    // ~exp(-pi r^2) per spacing squared, so the largest gap of N points grows as sqrt(ln N / pi):
+    // 1.9 at 1e5 (as measured), 2.1 at 1e6, 2.3 at 3e7; 2.5 is reached only past 3e8 points
+    // (1e6-point uniform samples of armadillo and bull: 1241 and 611 fills, none kept open).
+    std::size_t flagged_sites = 0;
+    for (const index_t s : loop) flagged_sites += use_flags ? site_flag[s] : 0;
+    const std::size_t unflagged_sites = loop.size() - flagged_sites;
+    const bool all_flagged = unflagged_sites == 0;
+    const bool most_flagged = unflagged_sites <= 2 && 4 * flagged_sites >= 3 * loop.size();
+    if (use_flags && options.hole_empty_radius > 0 && adjacency.region_offsets.size() == m + 1 && most_flagged &&
         empty_radius_in_spacings(loop, add, pos, points, adjacency, near_scratch, point_scratch, dist_scratch) >
-            options.hole_empty_radius) {
+            (all_flagged ? options.hole_empty_radius : options.hole_empty_radius_most_flagged)) {
       ++diag.holes_kept_open;
       for (const index_t s : loop) hole_rim[s] = 1;
       return;

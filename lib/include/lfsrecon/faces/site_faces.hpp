@@ -29,8 +29,9 @@
 //    vertex sets, 13-17 sites long on libcgal-demo's knot1 and fandisk; a real narrow hole's rim
 //    is flagged: 0.69 of the sites on mech-holes-shark's, 0-0.24 on those slits). No loop is filled
 //    whose sites' regions all hold flagged points when the patch would cover an empty disk of
-//    more than hole_empty_radius local spacings: that is a real hole a few sites across (a
-//    disagreement hole's regions cover its patch with points). Filling: min-max-angle dynamic
+//    more than hole_empty_radius local spacings (all but one or two: hole_empty_radius_most_flagged):
+//    that is a real hole a few sites across (a disagreement hole's regions cover its patch with
+//    points). Filling: min-max-angle dynamic
 //    programme over triangulations of the loop, triangles positively oriented in the loop's Newell
 //    plane, never creating an edge that exists; the patch must agree with the BFS orientation of
 //    every triangle on the loop (else the loop runs around a fold and gluing a disk would make the
@@ -73,6 +74,8 @@ struct SiteFacesOptions {
   /// cover an empty disk of more than this many local sample spacings (a real hole; see
   /// site_faces.cpp). 0: every eligible loop is filled.
   double hole_empty_radius = 2.5;
+  /// The same for a loop with one or two of its sites (at most a quarter) unflagged.
+  double hole_empty_radius_most_flagged = 4.0;
 };
 
 struct SiteFacesDiagnostics {
