@@ -754,7 +754,8 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     for (const index_t s : loop) flagged_sites += use_flags ? site_flag[s] : 0;
     const std::size_t unflagged_sites = loop.size() - flagged_sites;
     const bool all_flagged = unflagged_sites == 0;
-    const bool most_flagged = unflagged_sites <= 2 && 4 * flagged_sites >= 3 * loop.size();
+    const bool most_flagged = all_flagged || (options.hole_empty_radius_most_flagged > 0 && unflagged_sites <= 2 &&
+                                              4 * flagged_sites >= 3 * loop.size());
     if (use_flags && options.hole_empty_radius > 0 && adjacency.region_offsets.size() == m + 1 && most_flagged &&
         empty_radius_in_spacings(loop, add, pos, points, adjacency, near_scratch, point_scratch, dist_scratch) >
             (all_flagged ? options.hole_empty_radius : options.hole_empty_radius_most_flagged)) {

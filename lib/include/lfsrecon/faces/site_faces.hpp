@@ -74,7 +74,8 @@ struct SiteFacesOptions {
   /// cover an empty disk of more than this many local sample spacings (a real hole; see
   /// site_faces.cpp). 0: every eligible loop is filled.
   double hole_empty_radius = 2.5;
-  /// The same for a loop with one or two of its sites (at most a quarter) unflagged.
+  /// The same for a loop with one or two of its sites (at most a quarter) unflagged (0: such
+  /// loops are filled).
   double hole_empty_radius_most_flagged = 4.0;
 };
 
