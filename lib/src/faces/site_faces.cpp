@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -121,18 +122,20 @@ double max_angle(const Vec3& a, const Vec3& b, const Vec3& c) {
   return std::acos(std::clamp(cosv, -1.0, 1.0));
 }
 
-// Radius of the largest empty disk a fill patch leaves, in local sample spacings. The sample points
-// near the loop are those of the regions of its sites and of their certified neighbours; the
-// spacing is their median distance to the 6th nearest of them, times sqrt(pi / 6) (the radius of a
-// disk holding 6 points is sqrt(6 / (pi rho)), so this is 1 / sqrt(rho) for density rho); the empty
-// radius is the largest distance, in the plane of a patch triangle, from points of a grid on it to
-// the nearest of those points (points farther off the plane than the triangle is long belong to
-// another sheet and are skipped). In-plane distances, so that a coarse patch on a curved surface
-// is not empty merely because its chords lie below the points. Cost: O(q r + g r) for r points,
-// q <= 128 spacing queries and g = 21 grid points per patch triangle.
-double empty_radius_in_spacings(const std::vector<index_t>& loop, const std::vector<Triangle>& patch,
-                                const std::vector<Vec3>& pos, const PointView& points, const SiteAdjacency& adjacency,
-                                std::vector<index_t>& near, std::vector<Vec3>& rp, std::vector<double>& d2) {
+// Whether a fill patch would cover an empty disk of more than `radius` local sample spacings. The
+// sample points near the loop are those of the regions of its sites and of their certified
+// neighbours; the spacing is their median distance to the 6th nearest of them, times sqrt(pi / 6)
+// (the radius of a disk holding 6 points is sqrt(6 / (pi rho)), so this is 1 / sqrt(rho) for
+// density rho); a disk is empty when a point of a grid on a patch triangle has none of those
+// points within the radius in the triangle's plane (points farther off the plane than the
+// triangle is long belong to another sheet and are skipped). In-plane distances, so that a coarse
+// patch on a curved surface is not empty merely because its chords lie below the points. Cost:
+// O(r log r + q r) for r points and q <= 128 spacing queries (a sweep along x, mostly far less),
+// plus O(g) for g = 21 grid points per patch triangle where the patch is covered (each grid point
+// first tries the point that covered the one before) and O(g r) once for a real hole.
+bool covers_empty_disk(const std::vector<index_t>& loop, const std::vector<Triangle>& patch, const std::vector<Vec3>& pos,
+                       const PointView& points, const SiteAdjacency& adjacency, double radius,
+                       std::vector<index_t>& near, std::vector<Vec3>& rp) {
   const CsrGraph& g = adjacency.graph;
   near.assign(loop.begin(), loop.end());
   for (const index_t s : loop)
@@ -143,7 +146,7 @@ double empty_radius_in_spacings(const std::vector<index_t>& loop, const std::vec
   for (const index_t s : near)
     for (std::size_t r = adjacency.region_offsets[s]; r < adjacency.region_offsets[s + 1]; ++r)
       rp.push_back(points.point(adjacency.region_points[r]));
-  if (rp.size() < 8) return 0;
+  if (rp.size() < 8) return false;
   // By coordinates, so that the sampled queries, and the result, do not depend on the input order.
   std::sort(rp.begin(), rp.end(), [](const Vec3& a, const Vec3& b) {
     return std::tie(a[0], a[1], a[2]) < std::tie(b[0], b[1], b[2]);
@@ -151,35 +154,58 @@ double empty_radius_in_spacings(const std::vector<index_t>& loop, const std::vec
   std::vector<double> spacing;
   const std::size_t step = (rp.size() + 127) / 128;
   for (std::size_t i = 0; i < rp.size(); i += step) {
-    d2.clear();
-    for (std::size_t j = 0; j < rp.size(); ++j)
-      if (j != i) d2.push_back((rp[i] - rp[j]).squaredNorm());
-    std::nth_element(d2.begin(), d2.begin() + 5, d2.end());
-    spacing.push_back(std::sqrt(d2[5] * std::numbers::pi / 6));
+    // The 6th smallest squared distance to the others, by insertion into a sorted 6-row; the
+    // points are sorted by x, so the scan in each direction stops where the x gap alone exceeds
+    // the 6th distance so far (exact: a nearer point has a smaller x gap).
+    std::array<double, 6> six;
+    six.fill(std::numeric_limits<double>::infinity());
+    auto offer = [&](std::size_t j) {
+      const double dx = rp[j][0] - rp[i][0];
+      if (!(dx * dx < six[5])) return false;
+      const double d = (rp[i] - rp[j]).squaredNorm();
+      if (d < six[5]) {
+        std::size_t k = 5;
+        while (k > 0 && d < six[k - 1]) {
+          six[k] = six[k - 1];
+          --k;
+        }
+        six[k] = d;
+      }
+      return true;
+    };
+    for (std::size_t j = i + 1; j < rp.size() && offer(j); ++j) {
+    }
+    for (std::size_t j = i; j > 0 && offer(j - 1); --j) {
+    }
+    spacing.push_back(std::sqrt(six[5] * std::numbers::pi / 6));
   }
   std::nth_element(spacing.begin(), spacing.begin() + static_cast<std::ptrdiff_t>(spacing.size() / 2), spacing.end());
   const double h = spacing[spacing.size() / 2];
-  if (!(h > 0)) return 0;
-  double empty2 = 0;
+  if (!(h > 0)) return false;
+  const double limit2 = (radius * h) * (radius * h);
+  std::size_t last = 0;  // the point that covered the previous grid point
   for (const Triangle& t : patch) {
     const Vec3 &a = pos[t[0]], &b = pos[t[1]], &c = pos[t[2]];
     const Vec3 nt = (b - a).cross(c - a);
     if (!(nt.norm() > 0)) continue;
     const Vec3 nu = nt.normalized();
     const double reach = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+    auto covers = [&](std::size_t q, const Vec3& x) {
+      const Vec3 d = rp[q] - x;
+      const double z = d.dot(nu);
+      return std::abs(z) <= reach && !(d.squaredNorm() - z * z > limit2);
+    };
     for (int i = 1; i < 8; ++i)
       for (int j = 1; i + j < 8; ++j) {
         const Vec3 x = a + (b - a) * (i / 8.0) + (c - a) * (j / 8.0);
-        double best = std::numeric_limits<double>::infinity();
-        for (const Vec3& q : rp) {
-          const Vec3 d = q - x;
-          const double z = d.dot(nu);
-          if (std::abs(z) <= reach) best = std::min(best, d.squaredNorm() - z * z);
-        }
-        if (std::isfinite(best)) empty2 = std::max(empty2, best);
+        if (covers(last, x)) continue;
+        bool covered = false;
+        for (std::size_t q = 0; q < rp.size() && !covered; ++q)
+          if (covers(q, x)) covered = true, last = q;
+        if (!covered) return true;
       }
   }
-  return std::sqrt(empty2) / h;
+  return false;
 }
 
 // Min-max-angle triangulation of a polygon loop (site-local ids) by O(m^3) dynamic programming.
@@ -683,7 +709,6 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
   std::vector<std::uint8_t> hole_rim(m, 0);
   std::vector<index_t> near_scratch;
   std::vector<Vec3> point_scratch;
-  std::vector<double> dist_scratch;
   auto site_open_evidence = [&](index_t s) {
     if (hole_rim[s]) return true;
     if (use_flags && !site_flag[s]) return false;
@@ -757,8 +782,9 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     const bool most_flagged = all_flagged || (options.hole_empty_radius_most_flagged > 0 && unflagged_sites <= 2 &&
                                               4 * flagged_sites >= 3 * loop.size());
     if (use_flags && options.hole_empty_radius > 0 && adjacency.region_offsets.size() == m + 1 && most_flagged &&
-        empty_radius_in_spacings(loop, add, pos, points, adjacency, near_scratch, point_scratch, dist_scratch) >
-            (all_flagged ? options.hole_empty_radius : options.hole_empty_radius_most_flagged)) {
+        covers_empty_disk(loop, add, pos, points, adjacency,
+                          all_flagged ? options.hole_empty_radius : options.hole_empty_radius_most_flagged,
+                          near_scratch, point_scratch)) {
       ++diag.holes_kept_open;
       for (const index_t s : loop) hole_rim[s] = 1;
       return;
