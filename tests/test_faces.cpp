@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numbers>
 #include <vector>
 
@@ -377,6 +378,18 @@ TEST(SiteFaces, RejectsBadSizes) {
   lfsrecon::SiteFacesOptions bad_slit;
   bad_slit.max_slit_width = 0;
   EXPECT_THROW(lfsrecon::site_faces(s.view(), s.normals, adj, {}, bad_slit), lfsrecon::Error);
+  for (const double bad : {-1.0, std::numeric_limits<double>::infinity(), std::numeric_limits<double>::quiet_NaN()}) {
+    lfsrecon::SiteFacesOptions bad_hole;
+    bad_hole.hole_empty_radius = bad;
+    EXPECT_THROW(lfsrecon::site_faces(s.view(), s.normals, adj, {}, bad_hole), lfsrecon::Error) << bad;
+    bad_hole = {};
+    bad_hole.hole_empty_radius_most_flagged = bad;
+    EXPECT_THROW(lfsrecon::site_faces(s.view(), s.normals, adj, {}, bad_hole), lfsrecon::Error) << bad;
+  }
+  lfsrecon::SiteFacesOptions rule_off;  // 0 is valid: the hole rule is off
+  rule_off.hole_empty_radius = 0;
+  rule_off.hole_empty_radius_most_flagged = 0;
+  EXPECT_NO_THROW(lfsrecon::site_faces(s.view(), s.normals, adj, {}, rule_off));
 }
 
 }  // namespace
