@@ -721,14 +721,13 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     if (loop.size() < 3 || loop.size() > std::max(options.max_fill_loop, options.max_fill_loop_narrow) ||
         2 * evidence >= loop.size())
       return;
+    std::size_t flagged_sites = 0;  // sites whose regions hold a φ-stage boundary flag
+    for (const index_t s : loop) flagged_sites += use_flags ? site_flag[s] : 0;
     if (long_loop) {
       // A real hole's rim lies on the sample front, where the φ stage flags points; a slit the
       // umbrellas left open lies inside the sample. Open wedges are no evidence at this length (a
       // coarse site ring around a narrow real hole has few), so the flags alone decide.
-      if (!use_flags) return;
-      std::size_t flagged = 0;
-      for (const index_t s : loop) flagged += site_flag[s];
-      if (2 * flagged >= loop.size()) return;
+      if (!use_flags || 2 * flagged_sites >= loop.size()) return;
     }
     std::vector<index_t> sorted_loop = loop;
     std::sort(sorted_loop.begin(), sorted_loop.end());
@@ -775,8 +774,6 @@ SiteMesh site_faces(const PointView& points, std::span<const float> normals, con
     // ~exp(-pi r^2) per spacing squared, so the largest gap of N points grows as sqrt(ln N / pi):
     // 1.9 at 1e5 (as measured), 2.1 at 1e6, 2.3 at 3e7; 2.5 is reached only past 3e8 points
     // (1e6-point uniform samples of armadillo and bull: 1241 and 611 fills, none kept open).
-    std::size_t flagged_sites = 0;
-    for (const index_t s : loop) flagged_sites += use_flags ? site_flag[s] : 0;
     const std::size_t unflagged_sites = loop.size() - flagged_sites;
     const bool all_flagged = unflagged_sites == 0;
     const bool most_flagged = all_flagged || (options.hole_empty_radius_most_flagged > 0 && unflagged_sites <= 2 &&
