@@ -317,6 +317,7 @@ class FlipMesh {
       std::swap(T[u][1], T[u][2]);
       std::swap(A[u][0], A[u][2]);
       ++d.seam_moves;
+      note_changed(u);
       ku = slot_of_edge(u, x, y);
     }
     const index_t w = T[u][prev3(ku)];
@@ -347,6 +348,7 @@ class FlipMesh {
     const index_t x = T[t][k], y = T[t][next3(k)], p = T[t][prev3(k)], w = T[u][prev3(ku)];
     const index_t a_yp = A[t][next3(k)], a_px = A[t][prev3(k)];
     const index_t a_xw = A[u][next3(ku)], a_wy = A[u][prev3(ku)];
+    for (const index_t c : {t, u, a_xw, a_yp}) note_changed(c);
     T[t] = {p, x, w};
     A[t] = {a_px, a_xw, u};
     T[u] = {w, y, p};
@@ -495,22 +497,112 @@ class FlipMesh {
     return out;
   }
 
+  // What the three passes after the insertions test an interior edge (t, k), u = A[t][k], for:
+  // Delaunay-pass candidate (fails the Delaunay test, or lies on a seam, whose move try_flip makes
+  // first), long edge (not a graph edge: repair_long_edges) and fold (its triangles, consistently
+  // oriented across it, face opposite ways: unfold_edges). Reads T[t], A[t][k] and T[u] only.
+  static constexpr unsigned kDelaunayCandidate = 1, kLongEdge = 2, kFolded = 4;
+  unsigned classify_edge(index_t t, int k, const CsrGraph* graph) const { return classify_edge(t, k, graph, normal(t)); }
+  unsigned classify_edge(index_t t, int k, const CsrGraph* graph, const Vec3& normal_t) const {
+    const index_t u = A[t][k];
+    const index_t x = T[t][k], y = T[t][next3(k)], p = T[t][prev3(k)];
+    unsigned bits = graph != nullptr && !is_graph_edge(*graph, x, y) ? kLongEdge : 0u;
+    const int ku = slot_of_edge(u, x, y);
+    if (ku < 0 || T[u][ku] == x) return bits | kDelaunayCandidate;
+    const index_t w = T[u][prev3(ku)];
+    if (w == p) return bits | kDelaunayCandidate;
+    if (fails_delaunay(p, x, y, w)) bits |= kDelaunayCandidate;
+    if (normal_t.dot(normal(u)) < 0) bits |= kFolded;
+    return bits;
+  }
+
   // Every interior edge in (t, k) order, flipped while not locally Delaunay. Only the edges that
-  // fail the Delaunay test (or lie on a seam, whose move try_flip makes first) are queued: an edge
-  // that passes can only start to fail through a flip of its quad, which queues it again. (Queueing
-  // all of them differs only where a refusal for an existing edge (p, w) is lifted by a later
-  // flip elsewhere; the same flip count was measured on a 1e6-point torus.) The scan is parallel.
+  // fail the Delaunay test (or lie on a seam) are queued: an edge that passes can only start to
+  // fail through a flip of its quad, which queues it again. (Queueing all of them differs only
+  // where a refusal for an existing edge (p, w) is lifted by a later flip elsewhere; the same flip
+  // count was measured on a 1e6-point torus.) The scan is parallel.
   void global_pass() {
-    std::vector<std::pair<index_t, int>> queue = interior_edges_where([&](index_t t, int k) {
-      const index_t u = A[t][k];
-      const index_t x = T[t][k], y = T[t][next3(k)], p = T[t][prev3(k)];
-      const int ku = slot_of_edge(u, x, y);
-      if (ku < 0 || T[u][ku] == x) return true;
-      const index_t w = T[u][prev3(ku)];
-      return w == p || fails_delaunay(p, x, y, w);
-    });
+    global_pass(interior_edges_where([&](index_t t, int k) { return (classify_edge(t, k, nullptr) & kDelaunayCandidate) != 0; }));
+  }
+  void global_pass(std::vector<std::pair<index_t, int>> queue) {
     std::reverse(queue.begin(), queue.end());  // pop_back takes the lowest triangle first
     flip_queue(queue);
+  }
+
+  // The queues of the three passes after the insertions (global_pass, repair_long_edges,
+  // unfold_edges), from one parallel scan of the interior edges instead of one scan each: the
+  // scans were 0.23 s of the stage's 1 s at 1e6 points (2 threads), and most of their cost is
+  // reaching T[u] and the points, shared here (perf, torus 1e6, 2 threads: 888 samples in the three
+  // scans -> 561 in this one, at 2 kHz per thread). A pass's flips change the later passes' tests
+  // only on edges of the triangles they touch, which track_changes() records; refreshed_queue()
+  // then gives exactly what a new scan would, in the same order (checked against a new scan on the
+  // 31 scans and 4 holed samples, where the passes flip up to 12 000 triangles: all equal).
+  struct EndQueues {
+    std::vector<std::pair<index_t, int>> delaunay, long_edges, folds;
+  };
+  EndQueues end_queues(const CsrGraph& graph, bool delaunay, bool with_normals) const {
+    constexpr std::size_t kChunk = 16384;
+    const std::size_t chunks = (T.size() + kChunk - 1) / kChunk;
+    std::vector<EndQueues> part(chunks);
+    const unsigned want = (delaunay ? kDelaunayCandidate : 0u) | (with_normals ? kLongEdge | kFolded : 0u);
+    const CsrGraph* rows = with_normals ? &graph : nullptr;
+    tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
+      const std::size_t end = std::min(T.size(), (c + 1) * kChunk);
+      for (std::size_t t = c * kChunk; t < end; ++t) {
+        const Vec3 nt = normal(static_cast<index_t>(t));
+        for (int k = 0; k < 3; ++k) {
+          if (A[t][k] == invalid_index || A[t][k] <= t) continue;
+          const unsigned bits = classify_edge(static_cast<index_t>(t), k, rows, nt) & want;
+          if (bits & kDelaunayCandidate) part[c].delaunay.emplace_back(static_cast<index_t>(t), k);
+          if (bits & kLongEdge) part[c].long_edges.emplace_back(static_cast<index_t>(t), k);
+          if (bits & kFolded) part[c].folds.emplace_back(static_cast<index_t>(t), k);
+        }
+      }
+    });
+    EndQueues out;
+    for (const EndQueues& q : part) {
+      out.delaunay.insert(out.delaunay.end(), q.delaunay.begin(), q.delaunay.end());
+      out.long_edges.insert(out.long_edges.end(), q.long_edges.begin(), q.long_edges.end());
+      out.folds.insert(out.folds.end(), q.folds.begin(), q.folds.end());
+    }
+    return out;
+  }
+  // From now on, record every triangle whose T or A a flip or a seam move changes.
+  void track_changes() {
+    changed_.assign(T.size(), 0);
+    changed_log_.clear();
+  }
+  void note_changed(index_t t) {
+    if (t < changed_.size() && !changed_[t]) {
+      changed_[t] = 1;
+      changed_log_.push_back(t);
+    }
+  }
+  // `queue`, the edges with one of `bits` at the time track_changes() was called, as a scan of the
+  // mesh now would give it: the edges whose triangles both kept their T and A are still right (the
+  // test reads nothing else), those of a changed triangle are tested again. O(|queue| + changed).
+  std::vector<std::pair<index_t, int>> refreshed_queue(const std::vector<std::pair<index_t, int>>& queue, unsigned bits,
+                                                       const CsrGraph& graph) const {
+    std::vector<std::pair<index_t, int>> kept, again;
+    kept.reserve(queue.size());
+    for (const auto& [t, k] : queue)
+      if (!changed_[t] && !changed_[A[t][k]]) kept.emplace_back(t, k);
+    for (const index_t c : changed_log_)
+      for (int k = 0; k < 3; ++k) {
+        const index_t u = A[c][k];
+        if (u == invalid_index) continue;
+        if (u > c) {
+          if (classify_edge(c, k, &graph) & bits) again.emplace_back(c, k);
+        } else if (!changed_[u]) {  // the edge is u's, and u has not been tested again itself
+          for (int j = 0; j < 3; ++j)
+            if (A[u][j] == c && (classify_edge(u, j, &graph) & bits)) again.emplace_back(u, j);
+        }
+      }
+    std::sort(again.begin(), again.end());
+    again.erase(std::unique(again.begin(), again.end()), again.end());
+    std::vector<std::pair<index_t, int>> out(kept.size() + again.size());
+    std::merge(kept.begin(), kept.end(), again.begin(), again.end(), out.begin());
+    return out;
   }
 
   // Lawson flips from a queue of (triangle, slot) edges, popped from the back; each flip queues
@@ -590,31 +682,17 @@ class FlipMesh {
   // rim is the apex of a triangle over the long side (2.3 spacings) of its inner neighbour. Where
   // trading the edge for the quad's other diagonal passes unfold_ok, both triangles face the same
   // way again (the rest, boundary triangles folded over both inner neighbours, the peel takes).
-  // Each flip removes the fold at its edge; the quad's other edges are checked again. O(f) for f
-  // folded edges after one parallel scan.
-  std::size_t unfold_edges(std::span<const float> normals) {
+  // Each flip removes the fold at its edge; the quad's other edges are checked again. `queue`: the
+  // folded edges in (t, k) order (end_queues). O(f) for f folded edges.
+  std::size_t unfold_edges(std::span<const float> normals, std::vector<std::pair<index_t, int>> queue) {
     if (normals.size() != 3 * P.size()) return 0;
     auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
-    // The apexes of a folded interior edge, or false (boundary, seam or no fold).
-    auto folded = [&](index_t t, int k, int& ku, index_t& p, index_t& w) {
-      const index_t u = A[t][k];
-      if (u == invalid_index) return false;
-      const index_t x = T[t][k], y = T[t][(k + 1) % 3];
-      ku = slot_of_edge(u, x, y);
-      if (ku < 0 || T[u][ku] == x) return false;  // orientation seam: leave it
-      p = T[t][(k + 2) % 3];
-      w = T[u][(ku + 2) % 3];
-      return w != p && normal(t).dot(normal(u)) < 0;
-    };
-    std::vector<std::pair<index_t, int>> queue = interior_edges_where([&](index_t t, int k) {
-      int ku;
-      index_t p, w;
-      return folded(t, k, ku, p, w);
-    });
     return flip_worklist(std::move(queue), [&](index_t t, int k, index_t u) {
-      int ku;
-      index_t p, w;
-      if (!folded(t, k, ku, p, w) || has_edge(p, w) || !unfold_ok(t, k, u, ku, nrm)) return false;
+      const index_t x = T[t][k], y = T[t][next3(k)];
+      const int ku = slot_of_edge(u, x, y);
+      if (ku < 0 || T[u][ku] == x) return false;  // orientation seam: leave it
+      const index_t p = T[t][prev3(k)], w = T[u][prev3(ku)];
+      if (w == p || !(normal(t).dot(normal(u)) < 0) || has_edge(p, w) || !unfold_ok(t, k, u, ku, nrm)) return false;
       apply_flip(t, k, u, ku);
       return true;
     });
@@ -648,12 +726,11 @@ class FlipMesh {
   // (so the two new triangles cannot overlap), with both new triangles within 60 degrees of the
   // normals of their vertices. Each flip removes one non-graph edge, so the pass ends. O(b) for b
   // non-graph edges (their count, not n).
-  std::size_t repair_long_edges(const CsrGraph& graph, std::span<const float> normals) {
+  std::size_t repair_long_edges(const CsrGraph& graph, std::span<const float> normals,
+                                std::vector<std::pair<index_t, int>> queue) {
     if (normals.size() != 3 * P.size()) return 0;
     auto is_edge = [&](index_t a, index_t b) { return is_graph_edge(graph, a, b); };
     auto nrm = [&](index_t v) { return Vec3(normals[3 * v], normals[3 * v + 1], normals[3 * v + 2]); };
-    std::vector<std::pair<index_t, int>> queue =
-        interior_edges_where([&](index_t t, int k) { return !is_edge(T[t][k], T[t][(k + 1) % 3]); });
     return flip_worklist(std::move(queue), [&](index_t t, int k, index_t u) {
       const index_t x = T[t][k], y = T[t][(k + 1) % 3], p = T[t][(k + 2) % 3];
       if (is_edge(x, y)) return false;
@@ -680,6 +757,8 @@ class FlipMesh {
   // (V same, E - 1, F - 1). Longest boundary edge first, ties by triangle and slot:
   // deterministic. O(B log B) for B candidate edges.
   std::vector<std::uint8_t> alive;
+  std::vector<std::uint8_t> changed_;  // per triangle, since track_changes(); empty: not tracking
+  std::vector<index_t> changed_log_;   // the changed triangles, each once
   // Mean length of v's interior edges (infinity without any), summed over the half-edges at v in
   // (t, k) order - the order of a pass over all triangles, so the bits are those of that pass.
   // Valid while no triangle of v's star has been peeled: then v's spokes keep their adjacency.
@@ -1964,9 +2043,16 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
   mesh.d.attach_refusals = mesh.attach_refusals;
   mesh.d.clamped_locations = mesh.clamped;
   mesh.d.vertex_hits = mesh.vertex_hits;
-  if (options.delaunay_passes) mesh.global_pass();
-  mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals);
-  mesh.d.fold_flips = mesh.unfold_edges(normals);
+  {
+    const bool with_normals = normals.size() == 3 * n;
+    FlipMesh::EndQueues q = mesh.end_queues(graph, options.delaunay_passes, with_normals);
+    mesh.track_changes();
+    if (options.delaunay_passes) mesh.global_pass(std::move(q.delaunay));
+    if (with_normals) {
+      mesh.d.long_edge_flips = mesh.repair_long_edges(graph, normals, mesh.refreshed_queue(q.long_edges, FlipMesh::kLongEdge, graph));
+      mesh.d.fold_flips = mesh.unfold_edges(normals, mesh.refreshed_queue(q.folds, FlipMesh::kFolded, graph));
+    }
+  }
   mesh.d.peeled = options.peel_boundary ? mesh.peel(std::cos(options.peel_angle_degrees * std::numbers::pi / 180.0)) : 0;
   if (mesh.d.peeled > 0) {
     // Peeled triangles were unlinked already.
