@@ -1,7 +1,6 @@
 // Internal helpers shared by the stages that lay big arrays out for the cache: the Morton
 // interleave of 21-bit quantised coordinates, the bounding box such codes quantise over, and
-// transparent-huge-page advice for arrays about to be filled, and their first touch in parallel.
-// Header-only, no state; not installed.
+// transparent-huge-page advice for arrays about to be filled. Header-only, no state; not installed.
 #pragma once
 #include <algorithm>
 #include <cstddef>
@@ -11,8 +10,6 @@
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
-
-#include <tbb/parallel_for.h>
 
 namespace lfsrecon::detail {
 
@@ -58,21 +55,6 @@ inline void advise_huge_pages(void* p, std::size_t bytes) noexcept {
 #else
   (void)p, (void)bytes;
 #endif
-}
-
-/// Writes one byte of every 4 KiB page of [p, p + bytes), 2 MiB per task, so that the first-touch
-/// faults of fresh memory (the kernel zeroing each page; on a virtual machine also the host
-/// backing it, measured ~1 GB/s per core) are taken by every worker instead of by the one thread
-/// whose serial pass fills the array next. For raw storage about to be filled (a vector's
-/// reserved capacity, before assign()): the bytes written are overwritten by that fill. Worth it
-/// only for arrays of many MiB. O(bytes / 4096) writes.
-inline void touch_pages_in_parallel(void* p, std::size_t bytes) {
-  constexpr std::size_t kPage = std::size_t{1} << 12, kTask = std::size_t{1} << 21;
-  auto* base = static_cast<unsigned char*>(p);
-  tbb::parallel_for(std::size_t{0}, (bytes + kTask - 1) / kTask, [&](std::size_t c) {
-    const std::size_t end = std::min(bytes, (c + 1) * kTask);
-    for (std::size_t off = c * kTask; off < end; off += kPage) base[off] = 0;
-  });
 }
 
 }  // namespace lfsrecon::detail

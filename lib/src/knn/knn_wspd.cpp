@@ -572,11 +572,7 @@ KnnResult knn_wspd_impl(const PointView& points, const KnnWspdOptions& options, 
   // faults, ~15% of the single-thread time at n = 1e6, k = 16) runs as two tasks beside the tree
   // build (the indices' also beside the pair search) instead of before the parallel query phase,
   // so it no longer limits the parallel speed-up. Each row is later overwritten in full, so the
-  // order is irrelevant, and the distances' memory can serve the pair search as scratch. The pages
-  // are first touched by every worker (touch_pages_in_parallel) before the serial fill: on this
-  // VM fresh memory is faulted in at ~1 GB/s per core, and the distances' fill alone (128 MB at
-  // 1e6 points) had been 0.14 s with the other core idle, waiting for it (perf timeline, torus
-  // 1e6, 2 threads; the knn stage median 0.47 -> 0.45 s in 4 alternating runs, same output).
+  // order is irrelevant, and the distances' memory can serve the pair search as scratch.
   KnnResult result;
   result.k = options.k;
   result.indices.reserve(n * options.k);
@@ -597,17 +593,11 @@ KnnResult knn_wspd_impl(const PointView& points, const KnnWspdOptions& options, 
                 throw Error(e.code(), std::string("knn_wspd: ") + e.what());
               }
             },
-            [&] {
-              detail::touch_pages_in_parallel(result.dist2.data(), n * options.k * sizeof(double));
-              result.dist2.assign(n * options.k, detail::knn_inf);
-            });
+            [&] { result.dist2.assign(n * options.k, detail::knn_inf); });
         pairs = detail::near_leaf_pairs(tree, options.separation, options.parallel_cutoff, 10.0,
                                         std::span<double>(result.dist2));
       },
-      [&] {
-        detail::touch_pages_in_parallel(result.indices.data(), n * options.k * sizeof(index_t));
-        result.indices.assign(n * options.k, invalid_index);
-      });
+      [&] { result.indices.assign(n * options.k, invalid_index); });
   detail::check_tree_for_k(tree, pairs, options.k);
   detail::queries_into(tree, pairs, options.k, result);
   return result;
