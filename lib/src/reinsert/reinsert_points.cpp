@@ -464,37 +464,44 @@ class FlipMesh {
     }
   }
 
-  // Edge slots (t, k) for which keep(t, k) holds, in (t, k) order; keep() is evaluated in
-  // parallel over chunks of triangles and must only read.
-  template <class Keep>
-  std::vector<std::pair<index_t, int>> edges_where(const Keep& keep) const {
+  // visit(t, part) for every triangle t, in parallel over fixed chunks of triangles, each chunk
+  // filling its own Part; the parts come back in chunk order, so lists they hold concatenate to
+  // (t, k) order for any schedule. visit must only read the mesh.
+  template <class Part, class Visit>
+  std::vector<Part> scan_triangles(const Visit& visit) const {
     constexpr std::size_t kChunk = 16384;
-    const std::size_t chunks = (T.size() + kChunk - 1) / kChunk;
-    std::vector<std::vector<std::pair<index_t, int>>> part(chunks);
-    tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
-      for (std::size_t t = c * kChunk; t < std::min(T.size(), (c + 1) * kChunk); ++t)
-        for (int k = 0; k < 3; ++k)
-          if (keep(static_cast<index_t>(t), k)) part[c].emplace_back(static_cast<index_t>(t), k);
+    std::vector<Part> part((T.size() + kChunk - 1) / kChunk);
+    tbb::parallel_for(std::size_t{0}, part.size(), [&](std::size_t c) {
+      const std::size_t end = std::min(T.size(), (c + 1) * kChunk);
+      for (std::size_t t = c * kChunk; t < end; ++t) visit(static_cast<index_t>(t), part[c]);
     });
-    std::vector<std::pair<index_t, int>> out;
-    for (const auto& v : part) out.insert(out.end(), v.begin(), v.end());
+    return part;
+  }
+  using EdgeList = std::vector<std::pair<index_t, int>>;
+  // The lists get(part) of all parts, one after the other.
+  template <class Part, class Get>
+  static EdgeList concatenated(const std::vector<Part>& parts, const Get& get) {
+    std::size_t size = 0;
+    for (const Part& p : parts) size += get(p).size();
+    EdgeList out;
+    out.reserve(size);
+    for (const Part& p : parts) out.insert(out.end(), get(p).begin(), get(p).end());
     return out;
   }
-  // Interior edges (t, k) with A[t][k] > t (each once) for which keep(t, k) holds, as edges_where
-  // (its loop written out: through edges_where's lambda the two scans cost 5% more).
+
+  // Edge slots (t, k) for which keep(t, k) holds, in (t, k) order (keep must only read).
   template <class Keep>
-  std::vector<std::pair<index_t, int>> interior_edges_where(const Keep& keep) const {
-    constexpr std::size_t kChunk = 16384;
-    const std::size_t chunks = (T.size() + kChunk - 1) / kChunk;
-    std::vector<std::vector<std::pair<index_t, int>>> part(chunks);
-    tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
-      for (std::size_t t = c * kChunk; t < std::min(T.size(), (c + 1) * kChunk); ++t)
-        for (int k = 0; k < 3; ++k)
-          if (A[t][k] != invalid_index && A[t][k] > t && keep(static_cast<index_t>(t), k)) part[c].emplace_back(static_cast<index_t>(t), k);
+  EdgeList edges_where(const Keep& keep) const {
+    const std::vector<EdgeList> parts = scan_triangles<EdgeList>([&](index_t t, EdgeList& out) {
+      for (int k = 0; k < 3; ++k)
+        if (keep(t, k)) out.emplace_back(t, k);
     });
-    std::vector<std::pair<index_t, int>> out;
-    for (const auto& v : part) out.insert(out.end(), v.begin(), v.end());
-    return out;
+    return concatenated(parts, [](const EdgeList& v) -> const EdgeList& { return v; });
+  }
+  // Interior edges (t, k) with A[t][k] > t (each once) for which keep(t, k) holds, as edges_where.
+  template <class Keep>
+  EdgeList interior_edges_where(const Keep& keep) const {
+    return edges_where([&](index_t t, int k) { return A[t][k] != invalid_index && A[t][k] > t && keep(t, k); });
   }
 
   // What the three passes after the insertions test an interior edge (t, k), u = A[t][k], for:
@@ -538,34 +545,24 @@ class FlipMesh {
   // then gives exactly what a new scan would, in the same order (checked against a new scan on the
   // 31 scans and 4 holed samples, where the passes flip up to 12 000 triangles: all equal).
   struct EndQueues {
-    std::vector<std::pair<index_t, int>> delaunay, long_edges, folds;
+    EdgeList delaunay, long_edges, folds;
   };
   EndQueues end_queues(const CsrGraph& graph, bool delaunay, bool with_normals) const {
-    constexpr std::size_t kChunk = 16384;
-    const std::size_t chunks = (T.size() + kChunk - 1) / kChunk;
-    std::vector<EndQueues> part(chunks);
     const unsigned want = (delaunay ? kDelaunayCandidate : 0u) | (with_normals ? kLongEdge | kFolded : 0u);
     const CsrGraph* rows = with_normals ? &graph : nullptr;
-    tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
-      const std::size_t end = std::min(T.size(), (c + 1) * kChunk);
-      for (std::size_t t = c * kChunk; t < end; ++t) {
-        const Vec3 nt = normal(static_cast<index_t>(t));
-        for (int k = 0; k < 3; ++k) {
-          if (A[t][k] == invalid_index || A[t][k] <= t) continue;
-          const unsigned bits = classify_edge(static_cast<index_t>(t), k, rows, nt) & want;
-          if (bits & kDelaunayCandidate) part[c].delaunay.emplace_back(static_cast<index_t>(t), k);
-          if (bits & kLongEdge) part[c].long_edges.emplace_back(static_cast<index_t>(t), k);
-          if (bits & kFolded) part[c].folds.emplace_back(static_cast<index_t>(t), k);
-        }
+    const std::vector<EndQueues> part = scan_triangles<EndQueues>([&](index_t t, EndQueues& q) {
+      const Vec3 nt = normal(t);
+      for (int k = 0; k < 3; ++k) {
+        if (A[t][k] == invalid_index || A[t][k] <= t) continue;
+        const unsigned bits = classify_edge(t, k, rows, nt) & want;
+        if (bits & kDelaunayCandidate) q.delaunay.emplace_back(t, k);
+        if (bits & kLongEdge) q.long_edges.emplace_back(t, k);
+        if (bits & kFolded) q.folds.emplace_back(t, k);
       }
     });
-    EndQueues out;
-    for (const EndQueues& q : part) {
-      out.delaunay.insert(out.delaunay.end(), q.delaunay.begin(), q.delaunay.end());
-      out.long_edges.insert(out.long_edges.end(), q.long_edges.begin(), q.long_edges.end());
-      out.folds.insert(out.folds.end(), q.folds.begin(), q.folds.end());
-    }
-    return out;
+    return {concatenated(part, [](const EndQueues& q) -> const EdgeList& { return q.delaunay; }),
+            concatenated(part, [](const EndQueues& q) -> const EdgeList& { return q.long_edges; }),
+            concatenated(part, [](const EndQueues& q) -> const EdgeList& { return q.folds; })};
   }
   // From now on, record every triangle whose T or A a flip or a seam move changes.
   void track_changes() {
