@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <iterator>
 #include <limits>
 #include <map>
 #include <span>
@@ -52,22 +53,22 @@ class StageRunner {
   template <typename F>
   decltype(auto) run(std::size_t stage, F&& f) {
     report(kStages[stage].name, done_);
-    const auto t0 = std::chrono::steady_clock::now();
     struct Finish {
       StageRunner* self; std::size_t stage; std::chrono::steady_clock::time_point t0;
-      ~Finish() {
-        const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        // A stage run again (adaptive hops) adds to its time and not to the progress.
-        for (StageTime& st : self->times_)
-          if (st.name == kStages[stage].name) {
-            st.seconds += dt;
-            return;
-          }
-        self->times_.push_back({kStages[stage].name, dt});
-        self->done_ += kStages[stage].weight;
-      }
-    } finish{this, stage, t0};
+      ~Finish() { self->record(stage, t0, true); }
+    } finish{this, stage, std::chrono::steady_clock::now()};
     return f();
+  }
+
+  // Work of `stage` done outside its run(): the insertion order, built by a side task beside the
+  // adjacency and faces stages and waited for before the reinsertion. Its time counts as the
+  // stage's, without progress, so that the stage times add up to the run for any thread count
+  // (with one thread the task ran at the wait, outside every stage: 0.11-0.12 s of a 1e6 run).
+  template <typename F>
+  void add_time(std::size_t stage, F&& f) {
+    const auto t0 = std::chrono::steady_clock::now();
+    f();
+    record(stage, t0, false);
   }
 
   void report(const char* name, double fraction) const {
@@ -75,9 +76,25 @@ class StageRunner {
   }
 
  private:
+  // A stage run again (adaptive hops) adds to its time, and to the progress only once.
+  void record(std::size_t stage, std::chrono::steady_clock::time_point t0, bool progress) {
+    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (progress && !progressed_[stage]) {
+      progressed_[stage] = true;
+      done_ += kStages[stage].weight;
+    }
+    for (StageTime& st : times_)
+      if (st.name == kStages[stage].name) {
+        st.seconds += dt;
+        return;
+      }
+    times_.push_back({kStages[stage].name, dt});
+  }
+
   const ProgressCallback& progress_;
   std::vector<StageTime>& times_;
   double done_ = 0;
+  bool progressed_[std::size(kStages)] = {};
 };
 
 // Triangle sides (u, v) of `triangles` (3 indices each) longer than c max(φ(u), φ(v)): no
@@ -485,7 +502,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     site_mesh = runner.run(6, [&] { return site_faces(points, lfs.normals, adjacency, lfs.is_boundary, options.faces); });
     const SiteFacesDiagnostics& fd = site_mesh.diagnostics;
     if (stop_when_sparse && (fd.interior_loops > 0 || fd.sites_absorbed > 0)) {
-      side.wait();
+      runner.add_time(7, [&] { side.wait(); });
       return false;
     }
     out.diagnostics.subsample = subsample.diagnostics;
@@ -501,7 +518,7 @@ Reconstruction reconstruct_impl(const PointView& input, std::vector<double>* own
     // The order's task may still be reading the priorities (seed 0): it is waited for before they
     // are freed. (Freeing first was a use-after-free found by ASan in CI, and when the task had not
     // started yet it silently built the order without them: a run-to-run difference in the mesh.)
-    side.wait();
+    runner.add_time(7, [&] { side.wait(); });
     hop_options.priorities = {};
     voronoi_options.priorities = {};
     release(priorities);
