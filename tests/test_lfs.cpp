@@ -659,6 +659,14 @@ INSTANTIATE_TEST_SUITE_P(BlueNoise, BoundarySurfaces,
 // ~5% of the samples near the threshold fall on the wrong side whatever the band. (The chord-only
 // estimate with band 0.8 met it on 9 of 20 on the old sampler.) The literal Lemma-5 flag
 // (boundary_band = inf) has R > 0.99 but P 0.45-0.60 (two spacings).
+// Where the misses are on the current sampler (2026-12-21, the same 20 pairs, band 1.0): of 485
+// false negatives, 252 are samples 0.8-1.0 spacings from the rim that pass Lemma 5 (the front
+// row, which the rim darts put on the rim, fills their outward gap), so no flag gated by Lemma 5
+// reaches them; the other 233 and the 238 false positives are front-distance errors near the
+// threshold (blended estimate - truth for 0.6 < d < 1.4: median -0.02-0.00, sd 0.13 spacings). A second
+// pass taking the median of the flagged neighbours' extrapolated estimates (e_q + (q - s) . u_q,
+// u_q pointing away from q's neighbour centroid) met both on 17 of 20 pairs (worst min(P, R)
+// 0.942): the neighbours' estimates carry the same error, so it was not made.
 class BoundaryFlag : public ::testing::TestWithParam<Shape> {};
 TEST_P(BoundaryFlag, DISABLED_PrecisionAndRecallAtLeast95Percent) {
   const Accuracy a = accuracy(GetParam(), 10000);
