@@ -113,7 +113,7 @@ TEST_P(ClosedBounds, ErrorBothWays) {
 INSTANTIATE_TEST_SUITE_P(Shapes, ClosedBounds, ::testing::Values(Shape::sphere, Shape::torus, Shape::ellipsoid),
                          shape_label);
 
-// The region-parallel reinsertion (at the default block size it starts at 131 072 points; here
+// The region-parallel reinsertion (at the default block size it starts at 65 536 points; here
 // blocks of 2000 points, 9 blocks, so most regions touch a block border): the same topology,
 // points used and mesh -> surface bound as the sequential insertion, and no folded face where the
 // sequential one has none.

@@ -210,6 +210,21 @@ TEST(ReinsertRegions, KeepsTopologyOfClosedAndBoundedShapes) {
   }
 }
 
+// Between one and two block sizes of points to insert the insertion still runs in two blocks (a
+// 1e5-point input at the default 65 536); below one block size it is sequential.
+TEST(ReinsertRegions, BetweenOneAndTwoBlockSizesCutsInTwo) {
+  const mt::Sample s = mt::sphere(3000);
+  const double radius = 1.6 * std::sqrt(4 * std::numbers::pi / 3000.0);
+  const Full two = full(s, radius, 3, small_blocks(s.size() * 6 / 10));
+  EXPECT_EQ(two.out.diagnostics.regions, 2u);
+  EXPECT_GT(two.out.diagnostics.deferred, 0u);
+  const mt::Topo t = mt::topo(two.tris);
+  expect_manifold(t);
+  EXPECT_EQ(t.euler, 2);
+  EXPECT_EQ(two.out.used_points, s.size());
+  EXPECT_EQ(full(s, radius, 3, small_blocks(s.size() + 1)).out.diagnostics.regions, 1u);
+}
+
 TEST(ReinsertRegions, DeterministicForAnyThreadCount) {
   const mt::Sample s = mt::torus(1.0, 0.35, 0.05);
   std::vector<std::vector<index_t>> res;

@@ -1876,8 +1876,15 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
   // 13 / 20 / 28% of the points in the first round and leave 0.7 / 3.4 / 6.8% after the second;
   // the same cut shifted by half a block in the first order left 7% of 13%: Morton blocks share
   // the faces of the coarse cells.)
-  const std::size_t blocks =
+  // Between one and two block sizes the points are cut in two halves: a 1e5-point sphere reinserts
+  // 1.45x faster at 2 threads (0.146 -> 0.101 s, median of 7), and on 17 1e5-point samples of
+  // libcgal-demo meshes and 31 scans the topology and the hop count stay the same (see the README).
+  // Cutting such inputs into 8 blocks was faster still but left the 40k flat ellipsoid's 3-hop round
+  // without the very long side that makes it refine (FlatEllipsoid test); in two, 40k points stay
+  // sequential.
+  std::size_t blocks =
       options.region_points == 0 ? 1 : std::clamp<std::size_t>(order.size() / options.region_points, 1, 4096);
+  if (blocks == 1 && options.region_points != 0 && order.size() >= options.region_points) blocks = 2;
   // Block of each region (by rank), for the first round: consecutive ranks of about equal point
   // counts; for the second: the same cut along the shifted Morton order.
   auto cut_blocks = [&](bool shifted) {

@@ -96,7 +96,7 @@ struct ReinsertOptions {
   /// insert (fixed by the input, not by the thread count, so the mesh is the same for any number
   /// of threads); blocks insert in parallel, each in its own part of the mesh, and what reaches
   /// into another block's part goes to a second round of differently cut blocks, then in order.
-  /// Fewer than 2 × this many points, or 0: sequential.
+  /// Fewer than this many points, or 0: sequential; up to twice as many: two blocks.
   std::size_t region_points = 65536;
 };
 
