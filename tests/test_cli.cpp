@@ -163,6 +163,30 @@ TEST(Cli, NonFinitePointsAreDroppedCountedAndKeptAsEmptyRows) {
   EXPECT_EQ(j["points"], 4);
 }
 
+// reconstruct drops such points from the mesh's vertex list; the user is told which (on stderr and
+// in the report's warnings), not only counted in non_finite_points.
+TEST(Cli, ReconstructNamesTheNonFinitePointsItDropped) {
+  const std::string sample = path("nf_disk.ply"), xyz = path("nf_disk.xyz");
+  ASSERT_EQ(run("sample --shape disk --n 2000 --sampling blue --seed 3 --no-sampling-radius -o '" + sample + "' --quiet").status, 0);
+  const lfsrecon::ReadResult cloud = lfsrecon::read_point_cloud(sample);
+  std::string text;
+  for (std::size_t i = 0; i < cloud.cloud.size(); ++i) {
+    if (i == 7) text += "nan 0 0\n";
+    if (i == 11) text += "0 -inf 0\n";
+    for (int c = 0; c < 3; ++c) text += std::to_string(cloud.cloud.xyz[3 * i + c]) + (c < 2 ? " " : "\n");
+  }
+  write_text(xyz, text);
+  const RunResult r = run("reconstruct '" + xyz + "' -o '" + path("nf_disk.off") + "' --report '" + path("nf.json") + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(slurp(path("nf.json")));
+  EXPECT_EQ(j["non_finite_points"], 2);
+  EXPECT_EQ(j["points"], 2000);
+  bool named = false;
+  for (const auto& w : j["warnings"]) named |= w.get<std::string>().find("elements 7, 12 of") != std::string::npos;
+  EXPECT_TRUE(named) << j["warnings"].dump();
+  EXPECT_NE(r.err.find("2 input points with a NaN or infinite coordinate were dropped"), std::string::npos) << r.err;
+}
+
 TEST(Cli, SampleReconstructEvalRoundTrip) {
   const std::string sample = path("disk.ply"), truth = path("disk.truth.json"), mesh = path("disk.mesh.off");
   RunResult r = run("sample --shape disk --n 3000 --sampling blue --seed 3 --no-sampling-radius -o '" + sample + "' --truth '" + truth + "' --quiet");

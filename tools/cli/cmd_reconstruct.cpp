@@ -220,9 +220,23 @@ void reconstruct_one(const ReconstructArgs& args, const std::string& input, cons
   f["boundary_loops"] = r.boundary_loops.size();
   f["orientable"] = r.orientable;
   f["diagnostics"] = diagnostics_json(r, args);
-  f["warnings"] = r.warnings;
+  // The file's vertex list leaves such points out (the library never sees them), so the library's
+  // warnings cannot name them: the user is told here, with the first few elements.
+  std::vector<std::string> warnings = r.warnings;
+  if (const std::size_t dropped = in.non_finite.size(); dropped > 0) {
+    std::string which;
+    for (std::size_t i = 0; i < std::min<std::size_t>(dropped, 5); ++i)
+      which += (i ? ", " : "") + std::to_string(in.non_finite[i]);
+    if (dropped > 5) which += ", ...";
+    warnings.push_back(std::to_string(dropped) + (dropped == 1 ? " input point" : " input points") +
+                       " with a NaN or infinite coordinate " + (dropped == 1 ? "was" : "were") +
+                       " dropped and " + (dropped == 1 ? "is" : "are") + " not in the mesh's vertex list (0-based " +
+                       (dropped == 1 ? "element " : "elements ") + which + " of " + input +
+                       "; report field non_finite_points)");
+  }
+  f["warnings"] = warnings;
   if (!quiet)
-    for (const std::string& w : r.warnings) bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + "warning: " + w);
+    for (const std::string& w : warnings) bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + "warning: " + w);
   if (!quiet)
     bar.print_line("reconstruct: " + label + (label.empty() ? "" : ": ") + std::to_string(points) + " points -> " +
                    std::to_string(r.mesh.triangle_count()) + " triangles, " + std::to_string(r.boundary_loops.size()) +
