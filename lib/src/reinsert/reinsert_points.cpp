@@ -1879,9 +1879,10 @@ ReconstructedMesh reinsert_with_order(const PointView& points, const CsrGraph& g
   // Between one and two block sizes the points are cut in two halves: a 1e5-point sphere reinserts
   // 1.45x faster at 2 threads (0.146 -> 0.101 s, median of 7), and on 17 1e5-point samples of
   // libcgal-demo meshes and 31 scans the topology and the hop count stay the same (see the README).
-  // Cutting such inputs into 8 blocks was faster still but left the 40k flat ellipsoid's 3-hop round
-  // without the very long side that makes it refine (FlatEllipsoid test); in two, 40k points stay
-  // sequential.
+  // Four or five blocks were no faster there (reinsert 0.100-0.106 s: more points deferred to the
+  // later rounds), and blocks of 8192 from 16 384 points on left the 40k flat ellipsoid's 3-hop
+  // round without the very long side that makes it refine (FlatEllipsoid test); with this rule
+  // 40k points stay sequential.
   std::size_t blocks =
       options.region_points == 0 ? 1 : std::clamp<std::size_t>(order.size() / options.region_points, 1, 4096);
   if (blocks == 1 && options.region_points != 0 && order.size() >= options.region_points) blocks = 2;
