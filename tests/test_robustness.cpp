@@ -422,6 +422,29 @@ TEST(Robustness, OffsetByTenMillionWithMillimetreSpacing) {
   EXPECT_GE(static_cast<double>(x.used_count), 0.99 * static_cast<double>(p.size()));
 }
 
+// An exact unit lattice (100 x 100, a flat square) moved far from the origin in all three
+// coordinates, at 1 hop (the most hole loops for the faces stage to fill) and the default 3.
+// Found 2026-12-22: the hole filling's loop normal was Newell's sum over absolute positions, which
+// cancels catastrophically there - at 2e9, 68 of the 1-hop site mesh's hole loops stayed unfilled
+// (72 boundary loops), 4 at 3 hops; at the origin 0 and 1 loop.
+class FarLatticeTest : public ::testing::TestWithParam<double> {};
+TEST_P(FarLatticeTest, IsOneSquare) {
+  Pts p;
+  for (int i = 0; i < 100; ++i)
+    for (int j = 0; j < 100; ++j) p.add(Vec3(i + GetParam(), j + GetParam(), GetParam()));
+  for (const unsigned hops : {1u, 3u}) {
+    SCOPED_TRACE("hops " + std::to_string(hops));
+    lfsrecon::ReconstructOptions o;
+    o.hops = hops;
+    const Outcome x = run(p, o);
+    expect_valid(x, p.view());
+    expect_topology(x, 1, 1, true);
+    EXPECT_EQ(x.r.diagnostics.faces.holes_not_filled, 0u) << describe(x);
+    EXPECT_EQ(x.used_count, p.size());
+  }
+}
+INSTANTIATE_TEST_SUITE_P(Robustness, FarLatticeTest, ::testing::Values(0.0, 5e8, 2e9, 1e12));
+
 class ScaleTest : public ::testing::TestWithParam<double> {};
 
 TEST_P(ScaleTest, SameTopology) {

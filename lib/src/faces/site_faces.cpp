@@ -218,8 +218,12 @@ bool triangulate_loop(const std::vector<index_t>& loop, const std::vector<Vec3>&
                       const std::vector<Vec3>& corner_up = {}) {
   const std::size_t m = loop.size();
   if (m < 3) return false;
+  // Newell's sum relative to the first corner: the same vector, but sum p_i x p_(i+1) over absolute
+  // positions cancels catastrophically far from the origin (a 100 x 100 unit lattice at 2e9 left 68
+  // of its hole loops unfilled at 1 hop, 0 at the origin).
   Vec3 nrm = Vec3::Zero();
-  for (std::size_t i = 0; i < m; ++i) nrm += pos[loop[i]].cross(pos[loop[(i + 1) % m]]);
+  const Vec3& o = pos[loop[0]];
+  for (std::size_t i = 1; i + 1 < m; ++i) nrm += (pos[loop[i]] - o).cross(pos[loop[i + 1]] - o);
   if (!(nrm.norm() > 0)) return false;
   nrm.normalize();
   const bool per_corner = corner_up.size() == m;
