@@ -238,7 +238,11 @@ TEST(Cli, ResultsDoNotDependOnThreadCount) {
   ASSERT_EQ(run("sample --shape torus --n 4000 --sampling blue --no-sampling-radius -o '" + sample + "' --quiet").status, 0);
   ASSERT_EQ(run("reconstruct '" + sample + "' -o '" + path("t1.ply") + "' --threads 1 --quiet").status, 0);
   ASSERT_EQ(run("reconstruct '" + sample + "' -o '" + path("t2.ply") + "' --threads 2 --quiet").status, 0);
-  ASSERT_EQ(run("reconstruct '" + sample + "' -o '" + path("t8.ply") + "' --threads 8 --quiet").status, 0);
+  // More threads than cores are honoured (a scoped tbb::global_control): without it TBB ignored
+  // the request and printed "TBB Warning: The number of workers is currently limited" despite --quiet.
+  const RunResult r8 = run("reconstruct '" + sample + "' -o '" + path("t8.ply") + "' --threads 8 --quiet");
+  ASSERT_EQ(r8.status, 0);
+  EXPECT_EQ(r8.err, "");
   const std::string a = slurp(path("t1.ply"));
   EXPECT_FALSE(a.empty());
   EXPECT_EQ(a, slurp(path("t2.ply")));

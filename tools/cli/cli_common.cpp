@@ -5,6 +5,9 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <tbb/global_control.h>
+#include <tbb/info.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -138,6 +141,13 @@ int resolve_threads(const SharedOptions& opts) {
   return opts.threads > 0 ? opts.threads : tbb::info::default_concurrency();
 }
 
+void run_with_exact_threads(int threads, const std::function<void()>& f) {
+  std::optional<tbb::global_control> allow;
+  if (threads > tbb::info::default_concurrency())
+    allow.emplace(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+  lfsrecon::run_with_threads(threads, f);
+}
+
 void check_report_path(const SharedOptions& opts) {
   if (!opts.report_path.empty() && opts.report_path != "-") check_writable(opts.report_path);
 }
@@ -164,7 +174,7 @@ int run_command(const std::string& name, const SharedOptions& opts, const Comman
     return 1;
   }
   try {
-    lfsrecon::run_with_threads(threads, [&] { body(report); });
+    run_with_exact_threads(threads, [&] { body(report); });
   } catch (const std::bad_alloc&) {
     error = "out of memory";
   } catch (const std::exception& e) {

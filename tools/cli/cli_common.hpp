@@ -83,6 +83,11 @@ void info(const SharedOptions& opts, const std::string& line);
 /// Worker count a command runs with: opts.threads, or all cores when 0.
 int resolve_threads(const SharedOptions& opts);
 
+/// Runs f() on exactly `threads` threads: in a task arena of that size, and above the machine's
+/// core count with a scoped tbb::global_control that lets that many threads in (an arena alone gets
+/// at most cores - 1 workers: `--threads 3` on 2 cores ran on 2, and TBB printed a warning).
+void run_with_exact_threads(int threads, const std::function<void()>& f);
+
 /// Refuses (Error(io) naming the path) a --report file that cannot be written, before any work.
 void check_report_path(const SharedOptions& opts);
 

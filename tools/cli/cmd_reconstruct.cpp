@@ -362,7 +362,7 @@ int run_batch(const ReconstructArgs& args) {
     }
     reports[i] = report.to_json(threads, errors[i]);
   };
-  run_with_threads(threads, [&] {
+  run_with_exact_threads(threads, [&] {
     if (sequential) {
       for (std::size_t i = 0; i < n; ++i) run_input(i);
       return;
