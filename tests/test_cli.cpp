@@ -72,6 +72,27 @@ TEST(Cli, UsageErrorsAreOneLineAndStatusOne) {
   expect_one_error_line(run("knn x.xyz -k 0 -o y.txt"));   // k out of range
 }
 
+// Non-finite option values are usage errors before any file is read (CLI11's range checks let
+// "nan" through to the library, which then failed after reading the input), with a short message.
+TEST(Cli, NonFiniteOptionValuesAreUsageErrors) {
+  for (const char* c : {"nan", "inf", "-inf", "0.5", "17", "2x"}) {
+    const RunResult r = run(std::string("reconstruct does_not_exist.xyz -o y.ply --c ") + c);
+    expect_one_error_line(r);
+    EXPECT_NE(r.err.find(std::string("--c: Value ") + c + " is not a finite number in [1, 16]"), std::string::npos) << r.err;
+  }
+  for (const char* opt : {"--noise", "--outliers"})
+    for (const char* v : {"nan", "inf", "-1"}) {
+      const RunResult r = run(std::string("sample --shape disk --n 100 -o y.ply ") + opt + " " + v);
+      expect_one_error_line(r);
+      EXPECT_NE(r.err.find(std::string(opt) + ": Value " + v + " is not a finite number >= 0"), std::string::npos) << r.err;
+    }
+  // A fraction that would ask for more points than the 32-bit indices take is named, not an
+  // allocation failure ("out of memory").
+  const RunResult big = run("sample --shape disk --n 1000 --outliers 1e9 -o '" + path("big.ply") + "'");
+  expect_one_error_line(big);
+  EXPECT_NE(big.err.find("exceeds 2^31 points"), std::string::npos) << big.err;
+}
+
 TEST(Cli, MissingAndMalformedInputsNameTheFile) {
   RunResult r = run("knn '" + path("does_not_exist.xyz") + "' -k 3 -o '" + path("o.txt") + "'");
   expect_one_error_line(r);

@@ -141,6 +141,25 @@ int resolve_threads(const SharedOptions& opts) {
   return opts.threads > 0 ? opts.threads : tbb::info::default_concurrency();
 }
 
+CLI::Validator finite_in(double lo, double hi) {
+  const std::string range = std::isinf(hi) ? ">= " + CLI::detail::to_string(lo)
+                                           : "in [" + CLI::detail::to_string(lo) + ", " + CLI::detail::to_string(hi) + "]";
+  return CLI::Validator(
+      [lo, hi, range](std::string& text) -> std::string {
+        double v = 0;
+        std::size_t used = 0;
+        try {
+          v = std::stod(text, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used == 0 || used != text.size() || !std::isfinite(v) || v < lo || v > hi)
+          return "Value " + text + " is not a finite number " + range;
+        return {};
+      },
+      "FINITE " + range);
+}
+
 void run_with_exact_threads(int threads, const std::function<void()>& f) {
   std::optional<tbb::global_control> allow;
   if (threads > tbb::info::default_concurrency())

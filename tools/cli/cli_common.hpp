@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -76,6 +77,11 @@ std::string format_bytes(std::uint64_t bytes);
 
 /// Adds --threads, --quiet and --report to a subcommand.
 void add_shared_options(CLI::App& sub, SharedOptions& opts);
+
+/// Option check: a finite number in [lo, hi] (hi infinite: >= lo). CLI11's Range and
+/// NonNegativeNumber let "nan" through (every comparison with it is false), and for "inf" their
+/// message printed DBL_MAX in full.
+CLI::Validator finite_in(double lo, double hi = std::numeric_limits<double>::infinity());
 
 /// Prints a progress/info line on stderr unless quiet.
 void info(const SharedOptions& opts, const std::string& line);

@@ -458,7 +458,7 @@ Subcommand register_reconstruct(CLI::App& app) {
       ->required();
   sub->add_option("-k", args->k, "Neighbours per point for kNN, tangent planes and cells")->check(CLI::Range(std::size_t{4}, std::size_t{96}));
   sub->add_option("--c", args->c, "Graph rule |st| <= c * max(phi(s), phi(t)); >= 2 keeps the local Delaunay edges")
-      ->check(CLI::Range(1.0, 16.0));
+      ->check(finite_in(1.0, 16.0));
   sub->add_option("--hops", args->hops, "Subsample sites are pairwise more than this many hops apart")->check(CLI::Range(1u, 16u));
   sub->add_option("--method", args->method, "kNN method: wspd or kdtree")->check(CLI::IsMember({"wspd", "kdtree"}));
   auto* format = sub->add_option("--format", args->format, "Mesh format of the files written into a folder: ply (default), off or obj")

@@ -47,8 +47,8 @@ Subcommand register_sample(CLI::App& app) {
   sub->add_option("--n", args->n, "Number of surface points")->check(CLI::Range(std::size_t{2}, std::size_t{1} << 31));
   sub->add_option("--sampling", args->sampling, "uniform (area-uniform random), blue (Poisson disk), adaptive (density ~ 1/lfs^2)")
       ->check(CLI::IsMember({"uniform", "blue", "adaptive"}));
-  sub->add_option("--noise", args->noise, "Gaussian noise along the normal, sigma as a fraction of the spacing")->check(CLI::NonNegativeNumber);
-  sub->add_option("--outliers", args->outliers, "Uniform outliers in the bounding box, as a fraction of n")->check(CLI::NonNegativeNumber);
+  sub->add_option("--noise", args->noise, "Gaussian noise along the normal, sigma as a fraction of the spacing")->check(finite_in(0));
+  sub->add_option("--outliers", args->outliers, "Uniform outliers in the bounding box, as a fraction of n")->check(finite_in(0));
   sub->add_option("--seed", args->seed, "Random seed (same seed, same bytes)");
   sub->add_option("-o,--output", args->output, "Output PLY file")->required();
   sub->add_option("--truth", args->truth, "Also write the surface facts as JSON to this file");

@@ -611,6 +611,12 @@ SurfaceSample sample_surface(const ShapeParams& shape, const SampleOptions& opt)
   if (!(opt.noise >= 0) || !(opt.outliers >= 0) || !std::isfinite(opt.noise) || !std::isfinite(opt.outliers))
     throw Error(ErrorCode::invalid_argument, "sample_surface: noise and outliers must be finite and >= 0");
   if (opt.blue_candidates < 2) throw Error(ErrorCode::invalid_argument, "sample_surface: blue_candidates must be >= 2");
+  // Points are indexed with 32 bits downstream; a fraction like 1e9 would otherwise end in an
+  // allocation failure ("out of memory") instead of naming the option.
+  constexpr double kMaxPoints = 2147483648.0;  // 2^31, the CLI's limit on n
+  if (static_cast<double>(opt.n) * (1.0 + opt.outliers) > kMaxPoints)
+    throw Error(ErrorCode::invalid_argument, "sample_surface: n = " + std::to_string(opt.n) + " with outliers = " +
+                                                 std::to_string(opt.outliers) + " x n exceeds 2^31 points");
   SurfaceSample res;
   res.shape = normalized(shape);
   const ShapeParams& p = res.shape;
