@@ -9,7 +9,10 @@
 
 namespace lfsrecon {
 
-/// Runs f() inside a task arena of `threads` workers (0: the default concurrency).
+/// Runs f() inside a task arena of `threads` workers (0: the default concurrency). Above the
+/// machine's core count TBB lets only as many threads in as a tbb::global_control
+/// (max_allowed_parallelism) allows - by default the cores; the CLI sets one for --threads.
+/// (Not done here: global_control is process-wide, and the library leaves global state alone.)
 template <typename F>
 decltype(auto) run_with_threads(int threads, F&& f) {
   tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
