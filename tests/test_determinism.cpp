@@ -12,12 +12,15 @@
 #include <cstring>
 #include <exception>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
 #include <utility>
 #include <vector>
 
+#include <tbb/global_control.h>
+#include <tbb/info.h>
 #include <tbb/task_arena.h>
 
 #include "lfsrecon/core/error.hpp"
@@ -81,7 +84,13 @@ void expect_identical(const lfsrecon::Reconstruction& a, const lfsrecon::Reconst
   for (std::size_t i = 0; i < a.stages.size(); ++i) EXPECT_EQ(a.stages[i].name, b.stages[i].name);
 }
 
+// An arena of `threads` threads. Above the core count an arena alone gets only cores - 1 workers
+// (the "8 threads" runs here were 2 on the 2-core machine until 2026-12-22), so a scoped
+// global_control lets them in.
 lfsrecon::Reconstruction in_arena(int threads, const lfsrecon::PointCloud& c, const lfsrecon::ReconstructOptions& o = {}) {
+  std::optional<tbb::global_control> allow;
+  if (threads > tbb::info::default_concurrency())
+    allow.emplace(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
   tbb::task_arena arena(threads);
   return arena.execute([&] { return lfsrecon::reconstruct(c.view(), o); });
 }
@@ -108,6 +117,23 @@ TEST_P(ThreadCounts, BitIdenticalFor1And3ThreadsWithoutTheSpatialOrder) {
   lfsrecon::ReconstructOptions o;
   o.reorder_spatially = false;
   expect_identical(in_arena(1, c, o), in_arena(3, c, o));
+}
+
+// The region-parallel reinsertion (blocks of 1000 points here, so 6-8 blocks and both parallel
+// rounds; by default it starts at 65 536 points to insert, which no test input reaches): the same
+// bytes for 1, 2 and 3 threads - and, in the ThreadSanitizer run of CI, its blocks' writes into the
+// shared mesh are checked for races (no other test there takes this path).
+TEST_P(ThreadCounts, RegionParallelReinsertionBitIdenticalFor1And2And3Threads) {
+  const lfsrecon::PointCloud& c = input_for(GetParam());
+  lfsrecon::ReconstructOptions o;
+  o.reinsert.region_points = 1000;
+  const lfsrecon::Reconstruction ref = in_arena(1, c, o);
+  EXPECT_GE(ref.diagnostics.reinsert.regions, 5u);
+  EXPECT_GT(ref.diagnostics.reinsert.deferred, 0u);
+  for (int threads : {2, 3}) {
+    SCOPED_TRACE(threads);
+    expect_identical(ref, in_arena(threads, c, o));
+  }
 }
 
 TEST_P(ThreadCounts, BitIdenticalAcrossRepeatedRuns) {
