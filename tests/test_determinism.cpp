@@ -119,7 +119,7 @@ TEST_P(ThreadCounts, BitIdenticalFor1And3ThreadsWithoutTheSpatialOrder) {
   expect_identical(in_arena(1, c, o), in_arena(3, c, o));
 }
 
-// The region-parallel reinsertion (blocks of 1000 points here, so 6-8 blocks and both parallel
+// The region-parallel reinsertion (blocks of 1000 points here, so 5-7 blocks and both parallel
 // rounds; by default it starts at 65 536 points to insert, which no test input reaches): the same
 // bytes for 1, 2 and 3 threads - and, in the ThreadSanitizer run of CI, its blocks' writes into the
 // shared mesh are checked for races (no other test there takes this path).
